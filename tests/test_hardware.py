@@ -581,3 +581,33 @@ def test_ft_rejects_bad_input():
         s.tare(samples=np.zeros((0, 6)))
     with pytest.raises(ValueError, match="^force_range: every entry must be > 0"):
         ForceTorqueSensor(force_range=-65.0)
+
+
+# ---------------------------------------------------------------------------------------
+# parity with the pre-kernel implementation (tests/golden/hardware_reference.npz)
+
+
+def _load_recorder():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parent / "golden" / "record_hardware.py"
+    spec = importlib.util.spec_from_file_location("record_hardware", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_models_reproduce_the_pre_kernel_reference_bit_for_bit():
+    """Every value recorded from commit 563e1c4 (seeded inputs through every model, single
+    and batch paths) comes out identical, byte for byte (signed zeros included)."""
+    rec = _load_recorder()
+    ref = np.load(rec.OUT)
+    new = rec.record()
+    assert sorted(new) == sorted(ref.files)
+    for key in ref.files:
+        a, b = np.asarray(new[key]), ref[key]
+        assert a.dtype == b.dtype and a.shape == b.shape, key
+        if a.tobytes() != b.tobytes():
+            np.testing.assert_array_equal(a, b, err_msg=key)
+            raise AssertionError(f"{key}: equal values but different bytes (signed zeros?)")
