@@ -7,7 +7,10 @@ failing thesis formula next to the passing corrected one.
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -621,3 +624,56 @@ def test_single_transform_check_matches_as_transform():
         assert got == expected
         outcomes.add(expected is None)
     assert outcomes == {True, False}
+
+
+# ---------------------------------------------------------------------- reference parity
+@functools.cache
+def _record_crs():
+    """tests/golden/record_crs.py as a module (tests/golden is not a package)."""
+    path = Path(__file__).parent / "golden" / "record_crs.py"
+    spec = importlib.util.spec_from_file_location("record_crs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _bits(x):
+    return _record_crs().canonical(x).view(np.int64)
+
+
+def test_kernels_reproduce_pre_kernel_reference():
+    """Every case of tests/golden/crs_a465_reference.npz (recorded from the pre-kernel
+    implementation at 563e1c4: ~2700 joint vectors, ~3400 transforms, ~5000 selections,
+    incl. singular wrists, shoulder and elbow, out-of-reach poses and out-of-limit
+    candidates) gives the recorded result.
+
+    One pose: bit-identical (a digest per case; NaN patterns exactly, -0.0 distinct).
+    Batch: bit-identical too.  The reference batch results differ from the reference
+    one-pose results by 0 ulp in every entry (numpy's sin/cos/arctan2 agreed with libm on
+    the recording machine), and the batch kernels loop over the per-pose ones, so nothing
+    looser than bit identity is needed; the recorded ulp differences are applied anyway.
+    """
+    rc = _record_crs()
+    ref = np.load(rc.PATH)
+    res = rc.run(ROBOT, {k: ref[k] for k in ("q_special", "T_axis")})
+    inputs = ("q", "T", "Q", "q_prev")
+    for name, key in [(None, "q"), ("forward", "T"), ("jacobian", None), ("inverse", "Q"),
+                      ("select", None)]:
+        if name is not None:
+            got, n_nan = res[name], np.isnan(res[name]).sum()
+            np.testing.assert_array_equal(_bits(got[::rc.SUBSET]), _bits(ref[f"{name}_subset"]))
+            bad = np.flatnonzero(rc.digests(got) != ref[f"{name}_digest"])
+            assert bad.size == 0, f"{name}: {bad.size} of {len(got)} cases differ: {bad[:8]}"
+            batch = res[f"{name}_batch"]
+            expected = rc.from_ulps(got, ref[f"{name}_batch_ulps"])
+            np.testing.assert_array_equal(_bits(batch), _bits(expected))
+            assert n_nan == np.isnan(expected).sum()
+        if key is not None:  # inputs derived from the results just checked
+            k = inputs.index(key)
+            assert rc.digests(res[key].reshape(1, -1))[0] == ref["input_digest"][k], key
+            if key == "Q":
+                assert rc.digests(res["q_prev"].reshape(1, -1))[0] == ref["input_digest"][3]
+    # The cases exercise what they claim: unreachable poses, singular wrists, no selection.
+    assert np.isnan(res["inverse"]).all(axis=(-2, -1)).sum() > 300
+    assert (res["inverse"][..., 3] == 0.0).sum() > 300
+    assert 500 < np.isnan(res["select"]).all(axis=-1).sum() < len(res["select"]) - 3000
