@@ -15,6 +15,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from twin._jit import njit
 from twin.hardware import (
     DriveBank,
     EncoderBank,
@@ -22,6 +23,7 @@ from twin.hardware import (
     MotorBank,
     RmsCurrentMonitor,
 )
+from twin.hardware import _kernels as K
 from twin.kinematics import HapticMaster
 
 DEG = math.pi / 180.0
@@ -611,3 +613,165 @@ def test_models_reproduce_the_pre_kernel_reference_bit_for_bit():
         if a.tobytes() != b.tobytes():
             np.testing.assert_array_equal(a, b, err_msg=key)
             raise AssertionError(f"{key}: equal values but different bytes (signed zeros?)")
+
+
+# ---------------------------------------------------------------------------------------
+# the kernels (twin.hardware._kernels) as a compiled control loop calls them
+
+
+@njit(cache=False)
+def _compiled_ticks(enc_p, enc_s, angles, drv_p, kt, rms_p, rms_s, dt, ft_p, ft_s, raw, t,
+                    noise, counts, decoded, current, torque, wrench, ft_sat, drv_sat, over):
+    """The per-tick sensing and drive path as a compiled loop would run it, one row a tick."""
+    v = np.empty(angles.shape[1])
+    code = np.empty(angles.shape[1], dtype=np.int64)
+    direction = np.empty(angles.shape[1], dtype=np.int64)
+    desired = np.empty(angles.shape[1])
+    for k in range(angles.shape[0]):
+        if K.encoder_read(enc_p, enc_s, angles[k], counts[k]) < 0:
+            return -1
+        K.encoder_decode(enc_p, counts[k], decoded[k])
+        for j in range(desired.shape[0]):
+            desired[j] = 3.0 * decoded[k, j]  # any controller
+        K.drive_command(drv_p, desired, v, code, direction, current[k], drv_sat[k])
+        K.motor_torque(kt, current[k], torque[k])
+        K.rms_update(rms_p, rms_s, current[k], dt, over[k])
+        K.ft_read(ft_p, ft_s, raw[k], t[k], noise[k], wrench[k], ft_sat[k])
+    return 0
+
+
+def test_compiled_loop_on_the_kernels_matches_the_python_api_and_its_state():
+    """A compiled loop calling the kernels on the objects' arrays gives the Python methods'
+    results bit for bit, and afterwards the objects' properties tell its state; the noise it
+    pre-draws in one block from the same Generator is the stream ``read`` draws per call."""
+    n, dt = 400, 1e-3
+    rng = np.random.default_rng(11)
+    angles = rng.uniform(-1.0, 1.0, (n, 7))
+    raw = -TOOL_WEIGHT + rng.normal(0.0, 30.0, (n, 6))  # some beyond the range
+    t = 2.0 + dt * np.arange(n)
+    std, bias, drift = np.full(6, 0.05), np.full(6, 0.2), np.full(6, 0.01)
+
+    def devices():
+        q0 = np.full(7, 0.3)
+        return (EncoderBank.master(power_up_angles=q0), DriveBank.master(),
+                MotorBank.master().rms_monitor(0.05),
+                ForceTorqueSensor.slave(noise_std=std, bias=bias, drift=drift,
+                                        rng=np.random.default_rng(5)))
+
+    enc, drives, rms, ft = devices()
+    motors = MotorBank.master()
+    ft.tare(50)
+    py = {key: [] for key in ("counts", "decoded", "current", "torque", "wrench", "ft_sat",
+                              "drv_sat", "over")}
+    for k in range(n):
+        c = enc.read(angles[k])
+        q = enc.decode(c)
+        cmd = drives.command(3.0 * q)
+        r = ft.read(raw[k], float(t[k]))
+        for key, val in (("counts", c), ("decoded", q), ("current", cmd.current),
+                         ("torque", motors.torque(cmd.current)), ("wrench", r.wrench),
+                         ("ft_sat", r.saturated), ("drv_sat", cmd.saturated),
+                         ("over", rms.update(cmd.current, dt))):
+            py[key].append(val)
+
+    enc2, drives2, rms2, ft2 = devices()
+    ft2.tare(50)
+    assert ft2.noisy
+    noise = ft2.rng.standard_normal((n, 6))  # one block instead of n calls
+    out = {key: np.empty_like(np.array(val)) for key, val in py.items()}
+    status = _compiled_ticks(enc2.kernel_params, enc2.kernel_state, angles,
+                             drives2.kernel_params, motors.kernel_params, rms2.kernel_params,
+                             rms2.kernel_state, dt, ft2.kernel_params, ft2.kernel_state, raw, t,
+                             noise, out["counts"], out["decoded"], out["current"],
+                             out["torque"], out["wrench"], out["ft_sat"], out["drv_sat"],
+                             out["over"])
+    assert status == 0
+    for key, val in py.items():
+        np.testing.assert_array_equal(out[key], np.array(val), err_msg=key)
+    assert out["ft_sat"].any() and out["drv_sat"].any() and out["over"].any()
+    # the objects' state after the compiled ticks
+    np.testing.assert_array_equal(ft2.offset, ft.offset)
+    assert not ft2.taring and np.abs(ft2.offset).max() > 0
+    np.testing.assert_array_equal(rms2.rms, rms.rms)
+    np.testing.assert_array_equal(rms2.over, rms.over)
+    np.testing.assert_array_equal(enc2.offset, enc.offset)
+    assert not enc2.calibrated
+    # both Generators are at the same point of their stream
+    assert ft2.rng.standard_normal() == ft.rng.standard_normal()
+
+
+def test_kernel_return_values_count_the_flags():
+    drives = DriveBank.master()
+    i = np.array([2.0, 0.7, 0.5, 3.0, -1e300, 0.0, 0.2])  # waist 3 A and shoulder 0.7 A clip
+    out = [np.empty(7), np.empty(7, np.int64), np.empty(7, np.int64), np.empty(7),
+           np.empty(7, np.bool_)]
+    assert K.drive_command(drives.kernel_params, i, *out) == 4
+    assert out[4].tolist() == [False, True, False, True, True, False, True]
+    assert K.drive_command(drives.kernel_params, np.full(7, np.nan), *out) == K.ERR_NONFINITE
+    ft = ForceTorqueSensor.slave()
+    w, s = np.empty(6), np.empty(6, np.bool_)
+    n_sat = K.ft_read(ft.kernel_params, ft.kernel_state, np.array([80.0, 0, 0, 0, 6.0, 0]), 0.0,
+                      np.zeros(6), w, s)
+    assert n_sat == 2 and s.tolist() == [True, False, False, False, True, False]
+    assert K.ft_read(ft.kernel_params, ft.kernel_state, np.zeros(6), math.inf, np.zeros(6), w,
+                     s) == K.ERR_ARGUMENT
+    rms = MotorBank.master().rms_monitor(1.0, start_rms=[2.0, 0, 0, 0, 1.0, 0, 0])
+    over = np.empty(7, np.bool_)
+    # 2.0 A > 1.208 A (waist), 1.0 A > 0.729 A (shoulder)
+    assert K.rms_update(rms.kernel_params, rms.kernel_state, np.zeros(7), 1e-6, over) == 2
+    assert K.rms_update(rms.kernel_params, rms.kernel_state, np.zeros(7), 0.0, over) == \
+        K.ERR_ARGUMENT
+
+
+def test_a_rejected_call_leaves_the_device_state_unchanged():
+    enc = EncoderBank.master(power_up_angles=np.full(7, 0.2))
+    before = enc.kernel_state.copy()
+    bad = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, math.nan])  # NaN after six good angles
+    with pytest.raises(ValueError, match="^angles: contains NaN"):
+        enc.calibrate(bad)
+    with pytest.raises(ValueError, match="^power_up_angles: beyond the 24-bit counter"):
+        enc.power_up(np.array([0.1] * 6 + [1e9]))
+    np.testing.assert_array_equal(enc.kernel_state, before)
+    rms = MotorBank.master().rms_monitor(1.0, start_rms=0.5)
+    ms = rms.kernel_state.copy()
+    with pytest.raises(ValueError, match="^current: contains NaN"):
+        rms.update(np.array([1.0] * 6 + [math.inf]), 1e-3)
+    np.testing.assert_array_equal(rms.kernel_state, ms)
+    ft = ForceTorqueSensor.slave()
+    ft.tare(5)
+    ft.read(np.ones(6), 0.0)
+    state = ft.kernel_state.copy()
+    with pytest.raises(ValueError, match="^raw_wrench: contains NaN"):
+        ft.read(np.array([1.0] * 5 + [math.nan]), 0.001)
+    np.testing.assert_array_equal(ft.kernel_state, state)
+    assert ft.taring
+
+
+def test_kernel_params_are_read_only():
+    for obj in (EncoderBank.master(), DriveBank.master(), MotorBank.master(),
+                MotorBank.master().rms_monitor(20.0), ForceTorqueSensor.slave()):
+        assert not obj.kernel_params.flags.writeable
+    assert DriveBank.master().kernel_params.shape == (K.DRV_ROWS, 7)
+    assert ForceTorqueSensor.slave().kernel_state.shape == (K.FT_STATE_SIZE,)
+
+
+def test_the_counter_range_applies_to_the_count_on_every_path():
+    """A count beyond the 24-bit counter is a ValueError also where the angle times the
+    resolution overflows a float (it was an OverflowError before the kernels), and the range
+    is that of the count, not of the bin: a bank powered up 3000 turns out reads 0 there in
+    one-sample and batch calls alike.  A preset the counter cannot hold is refused."""
+    enc = EncoderBank.master()
+    for a in (1e308, -1e308):
+        with pytest.raises(ValueError, match="^angles: beyond the 24-bit counter"):
+            enc.read(np.full(7, a))
+        with pytest.raises(ValueError, match="^angles: beyond the 24-bit counter"):
+            enc.read(np.full((2, 7), a))
+    far = np.full(7, 3000 * 2 * math.pi)  # 12e6 counts at 4000 counts/rev > 2**23
+    with pytest.raises(ValueError, match="^angles: beyond the 24-bit counter"):
+        enc.read(far)
+    enc = EncoderBank.master(power_up_angles=far - 1000 * 2 * math.pi)
+    assert enc.read(far - 1000 * 2 * math.pi).tolist() == [0] * 7
+    moved = far + 1e-3  # 2000 turns from power-up: 8e6 counts < 2**23
+    assert enc.read(moved[None, :]).tolist() == [enc.read(moved).tolist()]
+    with pytest.raises(ValueError, match="^preset: beyond the 24-bit counter"):
+        EncoderBank(preset=[2**23, 0, 0, 0, 0, 0, 0])

@@ -14,8 +14,14 @@ through the MultiQ-3 board (§4.2.4):
 Motor order everywhere: A1..A7 = [top waist, top shoulder 1, top shoulder 2, bottom waist,
 bottom shoulder 1, bottom shoulder 2, roll].  SI units.  Sources and interpretations:
 docs/hardware.md.
+
+Every equation runs in a numba kernel of :mod:`twin.hardware.kernels` (``_kernels.py``),
+which the classes call on their ``kernel_params`` and ``kernel_state`` arrays and which a
+compiled control loop can call on the same arrays; signatures and array layouts are in that
+module's docstring and in docs/hardware.md ("Kernels").
 """
 
+from . import _kernels as kernels
 from .drives import (
     DAC_BITS,
     DAC_RANGE,
@@ -63,4 +69,5 @@ __all__ = [
     "RmsCurrentMonitor",
     "TARE_SAMPLES",
     "TORQUE_RANGE",
+    "kernels",
 ]

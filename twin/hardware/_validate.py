@@ -1,9 +1,9 @@
 """Input checks of the device models: one-line ValueErrors that name the argument.
 
-A single sample (shape ``(n,)``) comes back as a list of Python floats, because the models
-run once per 1 kHz control tick and plain float arithmetic on seven values is several times
-cheaper than numpy machinery on a 7-element array.  A batch (shape ``(..., n)``) comes back
-as a float64 array for the vectorised path.
+The models' arithmetic runs in compiled kernels (``_kernels``), which also check their array
+inputs for NaN and infinity and report it by a status code (:func:`raise_for`).  What is left
+here is what needs Python: the shape and type of an argument, converted once to a float64
+array.  The per-tick case, a float64 array of the right shape, passes through untouched.
 """
 
 from __future__ import annotations
@@ -12,50 +12,66 @@ import math
 
 import numpy as np
 
+from . import _kernels as _k
 
-def samples(name: str, value, n: int, *, finite: bool = True) -> list[float] | np.ndarray:
-    """Validate ``value`` as one sample of ``n`` numbers or a batch of them.
+F64 = np.dtype(np.float64)
 
-    Args:
-        name: argument name used in the error message.
-        value: array-like of shape ``(n,)`` or ``(..., n)``.
-        n: required length of the last axis.
-        finite: reject NaN and infinity.
 
-    Returns:
-        A list of ``n`` floats for shape ``(n,)``; a float64 array for a batch.
+def array(name: str, value, n: int) -> np.ndarray:
+    """``value`` as a float64 array of shape ``(n,)`` or ``(..., n)`` (values not checked).
 
     Raises:
-        ValueError: not numeric, wrong shape, or non-finite values when ``finite``.
+        ValueError: not numeric, or the last axis is not of length ``n``.
     """
-    if type(value) is np.ndarray and value.shape == (n,) and value.dtype == np.float64:
-        vals = value.tolist()  # the per-tick case: skip the conversion
-        # a sum of finite floats is finite unless it overflows: check each only then
-        if finite and not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
-            raise ValueError(f"{name}: contains NaN or infinite values")
-        return vals
+    if type(value) is np.ndarray and value.dtype is F64 and value.shape[-1:] == (n,):
+        return value
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name}: expected a numeric array of shape (..., {n})") from exc
     if arr.ndim == 0 or arr.shape[-1] != n:
         raise ValueError(f"{name}: expected shape ({n},) or (..., {n}), got {arr.shape}")
-    if arr.ndim == 1:
-        vals = arr.tolist()
-        if finite and not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
-            raise ValueError(f"{name}: contains NaN or infinite values")
-        return vals
-    if finite and not np.isfinite(arr).all():
-        raise ValueError(f"{name}: contains NaN or infinite values")
     return arr
 
 
-def vector(name: str, value, n: int, *, finite: bool = True) -> list[float]:
-    """Like :func:`samples` but for exactly one sample: shape ``(n,)`` only."""
-    out = samples(name, value, n, finite=finite)
-    if not isinstance(out, list):
-        raise ValueError(f"{name}: expected shape ({n},), got {out.shape}")
-    return out
+def one(name: str, value, n: int) -> np.ndarray:
+    """Like :func:`array` but for exactly one sample: shape ``(n,)`` only."""
+    arr = array(name, value, n)
+    if arr.ndim != 1:
+        if not np.isfinite(arr).all():  # reported before the shape, as it always was
+            raise ValueError(f"{name}: contains NaN or infinite values")
+        raise ValueError(f"{name}: expected shape ({n},), got {arr.shape}")
+    return arr
+
+
+def rows(arr: np.ndarray, n: int) -> np.ndarray:
+    """A batch ``(..., n)`` as the C-contiguous ``(m, n)`` array the ``*_rows`` kernels take."""
+    return np.ascontiguousarray(arr.reshape(-1, n))
+
+
+#: The message of each kernel error code, after the argument's name.
+_MESSAGES = {
+    _k.ERR_NONFINITE: "contains NaN or infinite values",
+    _k.ERR_RANGE: "beyond the 24-bit counter range (+-2**23 counts)",
+    _k.ERR_NOT_WHOLE: "must be whole numbers",
+}
+
+
+def raise_for(name: str, status: int) -> None:
+    """Raise the ValueError of a kernel's negative ``status`` for argument ``name``."""
+    raise ValueError(f"{name}: {_MESSAGES.get(status, f'invalid (kernel status {status})')}")
+
+
+def samples(name: str, value, n: int) -> np.ndarray:
+    """Validate ``value`` as finite samples of ``n`` numbers: shape ``(n,)`` or ``(..., n)``.
+
+    Raises:
+        ValueError: not numeric, wrong shape, or NaN or infinite values.
+    """
+    arr = array(name, value, n)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return arr
 
 
 def spec(name: str, value, n: int | None = None, *, positive: bool = False,

@@ -29,6 +29,10 @@ Model (docs/hardware.md):
   (waists) and 0.167 A (roll): ``DriveBank.max_current``.
 * current limit: ``master()`` also caps each drive at its motor's peak (stall) current of
   §4.2.3, which only matters if a wider D/A range is assumed.
+
+The arithmetic runs in the kernels ``drive_command``, ``drive_ideal_voltage`` and
+``drive_current_for_voltage`` of ``twin.hardware._kernels`` on ``DriveBank.kernel_params``
+(float64 (11, n), one column per drive; the rows are listed there).  Drives have no state.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import math
 
 import numpy as np
 
+from . import _kernels as _k
 from . import _validate as _v
 from ._record import Record, field
 from .encoders import MOTOR_NAMES
@@ -109,6 +114,7 @@ class DriveBank:
         zero_current_voltage: voltage at which each drive's current reaches zero (V).
         max_current: the largest current magnitude each drive can deliver (A): at ``v_max``
             or at ``current_limit``, whichever is lower.
+        kernel_params: the kernels' constants, float64 (11, n), read-only (``_kernels``).
     """
 
     def __init__(self, *, v_start=tuple(f[0] for f in _MASTER_FITS),
@@ -147,13 +153,26 @@ class DriveBank:
                              "zero-current voltages")
         self.current_limit = (None if current_limit is None else
                               _v.spec("current_limit", current_limit, n, positive=True))
-        limit = [math.inf] * n if current_limit is None else self.current_limit.tolist()
-        self._deadband = low_current == "deadband"
-        zero = (self.v_start - self.i_start * self.slope).tolist()
-        self._coef = list(zip(self.i_start.tolist(), (self.slope / self.lsb).tolist(),
-                              [z / self.lsb + 0.5 for z in zero],
-                              (self.lsb / self.slope).tolist(),
-                              (-np.array(zero) / self.slope).tolist(), limit, strict=True))
+        limit = np.full(n, np.inf) if current_limit is None else self.current_limit
+        # the D/A code before rounding is |I| * QA + QB, the delivered |I| = code * GA + GB
+        # (computed as before the kernels, so the codes are the same bit for bit)
+        zero = self.v_start - self.i_start * self.slope
+        p = np.empty((_k.DRV_ROWS, n))
+        p[_k.DRV_I_DEAD] = self.i_start if low_current == "deadband" else 0.0
+        p[_k.DRV_QA] = self.slope / self.lsb
+        p[_k.DRV_QB] = [z / self.lsb + 0.5 for z in zero.tolist()]
+        p[_k.DRV_GA] = self.lsb / self.slope
+        p[_k.DRV_GB] = -zero / self.slope
+        p[_k.DRV_LIMIT] = limit
+        p[_k.DRV_CODE_MAX] = self.code_max
+        p[_k.DRV_LSB] = self.lsb
+        p[_k.DRV_V_START] = self.v_start
+        p[_k.DRV_I_START] = self.i_start
+        p[_k.DRV_SLOPE] = self.slope
+        p.setflags(write=False)
+        #: Constants of the kernels, float64 (11, n), read-only: rows ``_kernels.DRV_*``.
+        self.kernel_params = p
+        self._shape = (n,)
         self.max_current = _v.frozen(np.minimum(self.current_for_voltage(np.full(n, self.v_max)),
                                                 limit))
 
@@ -179,12 +198,15 @@ class DriveBank:
         Raises:
             ValueError: wrong shape or non-finite current.
         """
-        i = _v.samples("current", current, self.n)
-        mag = np.abs(np.asarray(i, dtype=np.float64))
-        with np.errstate(over="ignore"):
-            v = self.v_start + (mag - self.i_start) * self.slope
-        if self._deadband:
-            v = np.where(mag < self.i_start, 0.0, v)
+        i = _v.array("current", current, self.n)
+        v = np.empty(i.shape)
+        if i.ndim == 1:
+            status = _k.drive_ideal_voltage(self.kernel_params, i, v)
+        else:
+            status = _k.drive_ideal_voltage_rows(self.kernel_params, _v.rows(i, self.n),
+                                                 v.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("current", status)
         return v
 
     def current_for_voltage(self, voltage) -> np.ndarray:
@@ -195,8 +217,16 @@ class DriveBank:
         Raises:
             ValueError: wrong shape or non-finite voltage.
         """
-        v = np.asarray(_v.samples("voltage", voltage, self.n), dtype=np.float64)
-        return np.maximum(0.0, self.i_start + (v - self.v_start) / self.slope)
+        v = _v.array("voltage", voltage, self.n)
+        i = np.empty(v.shape)
+        if v.ndim == 1:
+            status = _k.drive_current_for_voltage(self.kernel_params, v, i)
+        else:
+            status = _k.drive_current_for_voltage_rows(self.kernel_params, _v.rows(v, self.n),
+                                                       i.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("voltage", status)
+        return i
 
     # -- one control tick ----------------------------------------------------------------
     def command(self, current) -> DriveCommand:
@@ -211,50 +241,21 @@ class DriveBank:
         Raises:
             ValueError: wrong shape or a non-finite current.
         """
-        i = _v.samples("current", current, self.n)
-        if not isinstance(i, list):
-            return self._command_batch(i)
-        # per channel: q = V / lsb + 0.5 = |I| * qa + qb, delivered |I| = code * ga + gb
-        cmax, top, lsb, floor = self.code_max, self.code_max + 1, self.lsb, math.floor
-        deadband = self._deadband
-        volts, codes, dirs, cur, sat = [], [], [], [], []
-        for x, (i0, qa, qb, ga, gb, lim) in zip(i, self._coef, strict=True):
-            if x < 0.0:
-                d, m = -1, -x
-            else:
-                d, m = 1, x
-            q = 0.5 if (deadband and m < i0) else m * qa + qb
-            if q < top:
-                c = floor(q)
-                s = False
-            else:
-                c = cmax
-                s = True
-            m = c * ga + gb
-            if m > lim:
-                m = lim
-                s = True
-            codes.append(c)
-            dirs.append(d)
-            volts.append(c * lsb)
-            cur.append(d * m if m > 0.0 else 0.0)
-            sat.append(s)
+        if not (type(current) is np.ndarray and current.dtype is _v.F64
+                and current.shape == self._shape):
+            current = _v.array("current", current, self.n)
+        shape = current.shape
+        volts, cur = np.empty(shape), np.empty(shape)
+        codes, dirs = np.empty(shape, dtype=np.int64), np.empty(shape, dtype=np.int64)
+        sat = np.empty(shape, dtype=np.bool_)
+        if current.ndim == 1:
+            status = _k.drive_command(self.kernel_params, current, volts, codes, dirs, cur, sat)
+        else:
+            n = self.n
+            status = _k.drive_command_rows(self.kernel_params, _v.rows(current, n),
+                                           volts.reshape(-1, n), codes.reshape(-1, n),
+                                           dirs.reshape(-1, n), cur.reshape(-1, n),
+                                           sat.reshape(-1, n))
+        if status < 0:
+            _v.raise_for("current", status)
         return DriveCommand(volts, codes, dirs, cur, sat)
-
-    def _command_batch(self, i: np.ndarray) -> DriveCommand:
-        # the same float operations as the one-sample loop, so both give identical codes
-        i0, qa, qb, ga, gb, lim = (np.array(col) for col in zip(*self._coef, strict=True))
-        direction = np.where(i < 0.0, -1, 1).astype(np.int64)
-        mag = np.abs(i)
-        with np.errstate(over="ignore"):
-            q = mag * qa + qb
-        if self._deadband:
-            q = np.where(mag < i0, 0.5, q)
-        saturated = q >= self.code_max + 1
-        code = np.where(saturated, self.code_max, np.floor(np.where(saturated, 0.0, q)))
-        code = code.astype(np.int64)
-        m = code * ga + gb
-        saturated = saturated | (m > lim)
-        m = np.minimum(m, lim)
-        current = np.where(m > 0.0, direction * m, 0.0)
-        return DriveCommand(code * self.lsb, code, direction, current, saturated)

@@ -23,6 +23,11 @@ Counter model: the disc has an edge every ``step`` of ``sign * angle``, one of t
 kinematic zero; the counter adds one per edge crossed.  So once calibrated, the raw count is
 ``floor(sign * angle / step)`` (the bin the angle is in), and before calibration it is that
 minus the bin at power-up (the counter starts at 0 wherever the joint is).
+
+The arithmetic runs in the kernels ``encoder_read``, ``encoder_decode``, ``encoder_power_up``
+and ``encoder_calibrate`` of ``twin.hardware._kernels`` on ``EncoderBank.kernel_params``
+(rows k = sign * counts_per_rev / 2 pi, s = sign * step, preset) and
+``EncoderBank.kernel_state`` (int64: the n counter offsets, then the calibrated flag).
 """
 
 from __future__ import annotations
@@ -31,7 +36,11 @@ import math
 
 import numpy as np
 
+from . import _kernels as _k
 from . import _validate as _v
+
+# the counter range and the edge tolerance are the kernels' constants, re-exported here
+from ._kernels import COUNTER_LIMIT, EDGE_TOLERANCE  # noqa: F401
 
 #: Motor names, A1..A7 (§6.2, Figure 6.14).
 MOTOR_NAMES = ("top waist", "top shoulder 1", "top shoulder 2", "bottom waist",
@@ -53,17 +62,6 @@ MASTER_SIGN = (1, -1, -1, 1, 1, 1, 1)
 #: MultiQ-3 encoder input of each motor (Table 4.1 "Encoder channel"), A-order.
 MASTER_CHANNEL = (0, 1, 2, 4, 5, 6, 3)
 
-#: The MultiQ-3 counters are 24 bits wide (Linux comedi driver ``multiq3.c``: maxdata
-#: 0xffffff, reset value in the middle); a count beyond +-2**23 (2097 turns at 4000 counts/rev)
-#: is refused rather than wrapped.
-COUNTER_LIMIT = 2**23
-
-#: An angle within this many counts below an edge counts as on it, so that angles that are
-#: exact multiples of the step in decimal (Table 4.1's 88.56 deg = 984 steps) land in their
-#: own bin despite float rounding (1e-9 count = 1.6e-12 rad at 4000 counts/rev).
-EDGE_TOLERANCE = 1e-9
-
-
 class EncoderBank:
     """A bank of incremental encoders on quadrature counters (default: the master's seven).
 
@@ -84,6 +82,8 @@ class EncoderBank:
             ``sign * preset * step``; for the master, Table 4.1's angles.
         calibrated: whether the counters have been preset at the calibration posture
             (or were constructed calibrated).
+        kernel_params: the kernels' constants, float64 (3, n), read-only (``_kernels``).
+        kernel_state: the kernels' state, int64 (n + 1,): offsets, calibrated flag.
     """
 
     def __init__(self, *, counts_per_rev=MASTER_COUNTS_PER_REV, sign=MASTER_SIGN,
@@ -99,6 +99,8 @@ class EncoderBank:
         pre = _v.spec("preset", preset, n)
         if not all(float(p).is_integer() for p in pre):
             raise ValueError(f"preset: must be whole numbers of counts, got {pre.tolist()}")
+        if not ((pre >= -COUNTER_LIMIT) & (pre < COUNTER_LIMIT)).all():
+            raise ValueError("preset: beyond the 24-bit counter range (+-2**23 counts)")
         ch = _v.spec("channel", channel, n)
         if sorted(ch.tolist()) != list(range(n)):
             raise ValueError(f"channel: must be a permutation of 0..{n - 1}, got {ch.tolist()}")
@@ -113,14 +115,16 @@ class EncoderBank:
         self.channel = _v.frozen(ch, np.int64)
         self.step = _v.frozen(2.0 * math.pi / cpr)
         self.calibration_angles = _v.frozen(sgn * pre * self.step)
-        # counts per rad including the counting direction, and rad per count likewise
-        self._k = _v.frozen(sgn * cpr / (2.0 * math.pi))
-        self._s = _v.frozen(sgn * self.step)
-        self._k_l, self._s_l = self._k.tolist(), self._s.tolist()
-        self._preset_l = [int(p) for p in pre]
+        #: Constants of the kernels, float64 (3, n): rows ``_kernels.ENC_K`` (counts per rad
+        #: including the counting direction), ``ENC_S`` (rad per count likewise) and
+        #: ``ENC_PRESET`` (the counter presets).  Read-only.
+        self.kernel_params = _v.frozen([sgn * cpr / (2.0 * math.pi), sgn * self.step, pre])
+        #: State of the kernels, int64 (n + 1,): the counter offsets (the count at the
+        #: kinematic zero's bin), then the calibrated flag (1 or 0).  Mutated in place.
+        self.kernel_state = np.zeros(n + 1, dtype=np.int64)
+        self.kernel_state[n] = 1
+        self._shape = (n,)
         self._inv_channel = _v.frozen(np.argsort(ch), np.int64)
-        self._offset = [0] * n
-        self.calibrated = True
         if power_up_angles is not None:
             self.power_up(power_up_angles)
 
@@ -136,23 +140,15 @@ class EncoderBank:
     @property
     def offset(self) -> np.ndarray:
         """Counter value at the kinematic zero's bin (0 when calibrated exactly)."""
-        return _v.frozen(self._offset, np.int64)
+        return _v.frozen(self.kernel_state[:self.n], np.int64)
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the counters have been preset at the calibration posture (or the bank was
+        constructed calibrated)."""
+        return bool(self.kernel_state[self.n])
 
     # -- the physical counter ------------------------------------------------------------
-    def _bins(self, name: str, angles) -> list[int] | np.ndarray:
-        """Index of the counting bin of each angle, ``floor(sign * angle / step)``."""
-        a = _v.samples(name, angles, self.n)
-        if isinstance(a, list):
-            floor, tol, lim = math.floor, EDGE_TOLERANCE, COUNTER_LIMIT
-            bins = [floor(x * k + tol) for x, k in zip(a, self._k_l, strict=True)]
-            if not all(-lim <= b < lim for b in bins):
-                raise ValueError(f"{name}: beyond the 24-bit counter range (+-2**23 counts)")
-            return bins
-        x = np.floor(a * self._k + EDGE_TOLERANCE)
-        if not (np.abs(x) <= COUNTER_LIMIT).all():
-            raise ValueError(f"{name}: beyond the 24-bit counter range (+-2**23 counts)")
-        return x.astype(np.int64)
-
     def read(self, angles) -> np.ndarray:
         """Counter values for the true motor angles (what the MultiQ-3 reports).
 
@@ -165,18 +161,18 @@ class EncoderBank:
         Raises:
             ValueError: wrong shape, non-finite angles, or beyond the counter range.
         """
-        a = _v.samples("angles", angles, self.n)
-        if isinstance(a, list):  # one reading: floats, one pass
-            floor, tol = math.floor, EDGE_TOLERANCE
-            c = [floor(x * k + tol) + o for x, k, o in zip(a, self._k_l, self._offset,
-                                                             strict=True)]
-            if max(c) >= COUNTER_LIMIT or min(c) < -COUNTER_LIMIT:
-                raise ValueError("angles: beyond the 24-bit counter range (+-2**23 counts)")
-            return np.array(c, dtype=np.int64)
-        c = self._bins("angles", a) + np.asarray(self._offset, dtype=np.int64)
-        if ((c >= COUNTER_LIMIT) | (c < -COUNTER_LIMIT)).any():
-            raise ValueError("angles: beyond the 24-bit counter range (+-2**23 counts)")
-        return c
+        if not (type(angles) is np.ndarray and angles.dtype is _v.F64
+                and angles.shape == self._shape):
+            angles = _v.array("angles", angles, self.n)
+        counts = np.empty(angles.shape, dtype=np.int64)
+        if angles.ndim == 1:
+            status = _k.encoder_read(self.kernel_params, self.kernel_state, angles, counts)
+        else:
+            status = _k.encoder_read_rows(self.kernel_params, self.kernel_state,
+                                          _v.rows(angles, self.n), counts.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("angles", status)
+        return counts
 
     def power_up(self, angles) -> None:
         """Power-cycle the counters with the joints at ``angles`` (rad): they read 0 there.
@@ -184,9 +180,10 @@ class EncoderBank:
         The bank is uncalibrated afterwards: decoded angles are relative to this posture
         (plus half a step) until :meth:`calibrate`.
         """
-        bins = self._bins("power_up_angles", _v.vector("power_up_angles", angles, self.n))
-        self._offset = [-b for b in bins]
-        self.calibrated = False
+        a = _v.one("power_up_angles", angles, self.n)
+        status = _k.encoder_power_up(self.kernel_params, self.kernel_state, a)
+        if status < 0:
+            _v.raise_for("power_up_angles", status)
 
     def calibrate(self, angles) -> None:
         """Load the presets with the joints at ``angles`` (rad), the true calibration posture.
@@ -197,9 +194,10 @@ class EncoderBank:
         Args:
             angles: true motor angles (rad) at the moment of calibration, shape ``(n,)``.
         """
-        bins = self._bins("angles", _v.vector("angles", angles, self.n))
-        self._offset = [p - b for p, b in zip(self._preset_l, bins, strict=True)]
-        self.calibrated = True
+        a = _v.one("angles", angles, self.n)
+        status = _k.encoder_calibrate(self.kernel_params, self.kernel_state, a)
+        if status < 0:
+            _v.raise_for("angles", status)
 
     # -- the software side ---------------------------------------------------------------
     def decode(self, counts) -> np.ndarray:
@@ -214,18 +212,18 @@ class EncoderBank:
         Raises:
             ValueError: wrong shape, non-finite or non-integer counts.
         """
-        if (type(counts) is np.ndarray and counts.shape == (self.n,)
-                and counts.dtype.kind in "iu"):  # what read() returns: whole and finite
-            return np.array([(v + 0.5) * s for v, s in zip(counts.tolist(), self._s_l,
-                                                           strict=True)])
-        c = _v.samples("counts", counts, self.n)
-        if isinstance(c, list):
-            if not all(v.is_integer() for v in c):
-                raise ValueError("counts: must be whole numbers")
-            return np.array([(v + 0.5) * s for v, s in zip(c, self._s_l, strict=True)])
-        if not (np.floor(c) == c).all():
-            raise ValueError("counts: must be whole numbers")
-        return (c + 0.5) * self._s
+        if not (type(counts) is np.ndarray and counts.dtype.kind in "iu"
+                and counts.shape[-1:] == self._shape):  # integers are whole and finite
+            counts = _v.array("counts", counts, self.n)
+        angles = np.empty(counts.shape)
+        if counts.ndim == 1:
+            status = _k.encoder_decode(self.kernel_params, counts, angles)
+        else:
+            status = _k.encoder_decode_rows(self.kernel_params, _v.rows(counts, self.n),
+                                            angles.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("counts", status)
+        return angles
 
     def quantize(self, angles) -> np.ndarray:
         """``decode(read(angles))``: the angle the control software sees (rad)."""

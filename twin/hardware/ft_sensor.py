@@ -17,6 +17,12 @@ Numbers: force range +-65 N (§6.2.2, "meant to be used to measure medium forces
 65 N"); torque range +-5 N m is an estimate (the thesis gives none; 65 N with 5 N m is the
 pairing of commercial six-axis sensors of that class).  Noise, bias and drift default to zero
 (ideal): the thesis only says the sensor "is not sensitive to small forces".
+
+The arithmetic runs in the kernels ``ft_read``, ``ft_tare_start``, ``ft_tare_add`` and
+``ft_clear_tare`` of ``twin.hardware._kernels`` on ``ForceTorqueSensor.kernel_params`` (rows
+range, noise std, bias, drift) and ``ForceTorqueSensor.kernel_state`` (tare offset, window
+sum, samples left, window length).  The noise is an input of ``ft_read``: :meth:`read` draws
+``rng.standard_normal(6)`` for it on every call of a noisy sensor (and nothing otherwise).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import math
 
 import numpy as np
 
+from . import _kernels as _k
 from . import _validate as _v
 from ._record import Record, field
 
@@ -38,7 +45,8 @@ TORQUE_RANGE = 5.0
 #: which averages the noise on the stored offset down by 10x.
 TARE_SAMPLES = 100
 
-_ZERO6 = (0.0,) * 6
+# the noise of an ideal sensor (never written: ft_read only reads it)
+_NO_NOISE = np.zeros(6)
 
 
 class FTReading(Record):
@@ -70,6 +78,9 @@ class ForceTorqueSensor:
 
     Attributes:
         range: clip level of each of the six axes.
+        kernel_params: the kernels' constants, float64 (4, 6), read-only (``_kernels``).
+        kernel_state: the kernels' state, float64 (14,): tare offset, window sum, samples
+            left, window length.
     """
 
     def __init__(self, *, force_range=FORCE_RANGE, torque_range=TORQUE_RANGE, noise_std=0.0,
@@ -86,14 +97,12 @@ class ForceTorqueSensor:
         if self._noisy and rng is None:
             raise ValueError("rng: a numpy.random.Generator is required when noise_std > 0")
         self.rng = rng
-        self._range_l = self.range.tolist()
-        self._std_l = self.noise_std.tolist()
-        self._bias_l = self.bias.tolist()
-        self._drift_l = self.drift.tolist()
-        self._offset = list(_ZERO6)
-        self._tare_left = 0
-        self._tare_sum: list[float] = []
-        self._tare_n = 0
+        #: Constants of the kernels, float64 (4, 6), read-only: rows ``_kernels.FT_RANGE``
+        #: (N, N m), ``FT_STD``, ``FT_BIAS`` and ``FT_DRIFT`` (per s).
+        self.kernel_params = _v.frozen([self.range, self.noise_std, self.bias, self.drift])
+        #: State of the kernels, float64 (14,): [0:6] tare offset, [6:12] the open window's
+        #: sum, [12] samples left in it (0: none), [13] its length.  Mutated in place.
+        self.kernel_state = np.zeros(_k.FT_STATE_SIZE)
 
     @classmethod
     def slave(cls, *, noise_std=0.0, bias=0.0, drift=0.0, rng=None) -> ForceTorqueSensor:
@@ -105,14 +114,20 @@ class ForceTorqueSensor:
                 f"noise_std={self.noise_std.tolist()})")
 
     @property
+    def noisy(self) -> bool:
+        """Whether any ``noise_std`` > 0: then every :meth:`read` draws
+        ``rng.standard_normal(6)``, and a caller of the ``ft_read`` kernel must too."""
+        return self._noisy
+
+    @property
     def offset(self) -> np.ndarray:
         """The tare offset subtracted from every reading (N, N m)."""
-        return _v.frozen(self._offset)
+        return _v.frozen(self.kernel_state[_k.FT_OFFSET:_k.FT_OFFSET + 6])
 
     @property
     def taring(self) -> bool:
         """Whether a tare window started by ``tare(n)`` is still collecting samples."""
-        return self._tare_left > 0
+        return self.kernel_state[_k.FT_LEFT] > 0.0
 
     def read(self, raw_wrench, t) -> FTReading:
         """One sample: the sensor's reading of the simulator's wrench at time ``t``.
@@ -129,30 +144,20 @@ class ForceTorqueSensor:
         Raises:
             ValueError: wrong shape or non-finite ``raw_wrench``, non-finite ``t``.
         """
-        w = _v.vector("raw_wrench", raw_wrench, 6)
-        if not (isinstance(t, float | int) and math.isfinite(t)):
+        if not (type(raw_wrench) is np.ndarray and raw_wrench.dtype is _v.F64
+                and raw_wrench.shape == (6,)):
+            raw_wrench = _v.one("raw_wrench", raw_wrench, 6)
+        if not (type(t) is float and math.isfinite(t)):
+            if not np.isfinite(raw_wrench).all():  # the wrench's error comes first
+                _v.raise_for("raw_wrench", _k.ERR_NONFINITE)
             t = _v.finite_scalar("t", t)
-        noise = self.rng.standard_normal(6).tolist() if self._noisy else _ZERO6
-        total, sat = [], []
-        for x, b, d, s, e, r in zip(w, self._bias_l, self._drift_l, self._std_l, noise,
-                                    self._range_l, strict=True):
-            v = -x + b + d * t + s * e
-            if v > r:
-                total.append(r)
-                sat.append(True)
-            elif v < -r:
-                total.append(-r)
-                sat.append(True)
-            else:
-                total.append(v)
-                sat.append(False)
-        out = [v - o for v, o in zip(total, self._offset, strict=True)]
-        if self._tare_left:
-            self._tare_sum = [a + v for a, v in zip(self._tare_sum, total, strict=True)]
-            self._tare_left -= 1
-            if not self._tare_left:
-                self._offset = [a / self._tare_n for a in self._tare_sum]
-        return FTReading(out, sat)
+        noise = self.rng.standard_normal(6) if self._noisy else _NO_NOISE
+        wrench, sat = np.empty(6), np.empty(6, dtype=np.bool_)
+        status = _k.ft_read(self.kernel_params, self.kernel_state, raw_wrench, t, noise,
+                            wrench, sat)
+        if status < 0:
+            _v.raise_for("raw_wrench", status)
+        return FTReading(wrench, sat)
 
     def tare(self, n: int = TARE_SAMPLES, *, samples=None) -> None:
         """Zero the sensor on its current mean reading.
@@ -167,19 +172,15 @@ class ForceTorqueSensor:
             ValueError: ``n`` not a positive integer, or bad ``samples``.
         """
         if samples is not None:
-            s = np.reshape(np.asarray(_v.samples("samples", samples, 6)), (-1, 6))
+            s = np.reshape(_v.samples("samples", samples, 6), (-1, 6))
             if not s.shape[0]:
                 raise ValueError("samples: expected at least one reading, got none")
-            mean = s.mean(axis=0)
-            self._offset = [o + m for o, m in zip(self._offset, mean.tolist(), strict=True)]
-            self._tare_left = 0
+            _k.ft_tare_add(self.kernel_state, s.mean(axis=0))
             return
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n: expected a positive number of samples, got {n!r}")
-        self._tare_n = self._tare_left = int(n)
-        self._tare_sum = list(_ZERO6)
+        _k.ft_tare_start(self.kernel_state, float(n))  # state is float64
 
     def clear_tare(self) -> None:
         """Forget the tare offset (and any open tare window)."""
-        self._offset = list(_ZERO6)
-        self._tare_left = 0
+        _k.ft_clear_tare(self.kernel_state)

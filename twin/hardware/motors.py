@@ -14,14 +14,18 @@ A7         RE 10               1.5 W  1.54 mN m   3.24   9       0.36 A
 Torques and Kt from Table 4.2 (stall in mN m, Kt in mN m/A); peak currents as stated in
 §4.2.3 (stall / Kt: 2.736, 5.44, 0.36 A; the waist's 5.42 A does not match 1360 / 250,
 see docs/hardware.md).  The continuous current is continuous torque / Kt.
+
+The arithmetic runs in the kernels ``motor_torque``, ``motor_current_for_torque``,
+``rms_update`` and ``rms_over`` of ``twin.hardware._kernels``: on ``MotorBank.kernel_params``
+(kt), and on ``RmsCurrentMonitor.kernel_params`` (rows tau, continuous current squared) and
+``RmsCurrentMonitor.kernel_state`` (the mean square currents).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from . import _kernels as _k
 from . import _validate as _v
 from .encoders import MOTOR_NAMES
 
@@ -72,7 +76,9 @@ class MotorBank:
         self.types = tuple(str(s) for s in types)
         if len(self.names) != n or len(self.types) != n:
             raise ValueError(f"names, types: expected {n} labels each")
-        self._kt_l = self.kt.tolist()
+        #: Constants of the kernels: the torque constants ``kt`` (N m/A), float64 (n,).
+        self.kernel_params = self.kt
+        self._shape = (n,)
 
     @classmethod
     def master(cls) -> MotorBank:
@@ -91,10 +97,18 @@ class MotorBank:
         Raises:
             ValueError: wrong shape or non-finite currents.
         """
-        i = _v.samples("current", current, self.n)
-        if isinstance(i, list):
-            return np.array([k * x for k, x in zip(self._kt_l, i, strict=True)])
-        return i * self.kt
+        if not (type(current) is np.ndarray and current.dtype is _v.F64
+                and current.shape == self._shape):
+            current = _v.array("current", current, self.n)
+        tau = np.empty(current.shape)
+        if current.ndim == 1:
+            status = _k.motor_torque(self.kt, current, tau)
+        else:
+            status = _k.motor_torque_rows(self.kt, _v.rows(current, self.n),
+                                          tau.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("current", status)
+        return tau
 
     def current_for_torque(self, torque) -> np.ndarray:
         """Armature currents (A) that produce ``torque`` (N m), ``torque / kt``.
@@ -102,10 +116,18 @@ class MotorBank:
         Raises:
             ValueError: wrong shape or non-finite torques.
         """
-        t = _v.samples("torque", torque, self.n)
-        if isinstance(t, list):
-            return np.array([x / k for k, x in zip(self._kt_l, t, strict=True)])
-        return t / self.kt
+        if not (type(torque) is np.ndarray and torque.dtype is _v.F64
+                and torque.shape == self._shape):
+            torque = _v.array("torque", torque, self.n)
+        i = np.empty(torque.shape)
+        if torque.ndim == 1:
+            status = _k.motor_current_for_torque(self.kt, torque, i)
+        else:
+            status = _k.motor_current_for_torque_rows(self.kt, _v.rows(torque, self.n),
+                                                      i.reshape(-1, self.n))
+        if status < 0:
+            _v.raise_for("torque", status)
+        return i
 
     def rms_monitor(self, time_constant, *, start_rms=0.0) -> RmsCurrentMonitor:
         """A :class:`RmsCurrentMonitor` on these motors' continuous currents."""
@@ -135,21 +157,25 @@ class RmsCurrentMonitor:
         n = self.n = self.continuous_current.size
         self.time_constant = _v.spec("time_constant", time_constant, n, positive=True)
         start = _v.spec("start_rms", start_rms, n, nonnegative=True)
-        self._ms = (start**2).tolist()
-        self._tau_l = self.time_constant.tolist()
-        self._lim2 = (self.continuous_current**2).tolist()
-        self._dt = None
-        self._alpha: list[float] = []
+        #: Constants of the kernels, float64 (2, n), read-only: rows ``_kernels.RMS_TAU``
+        #: (tau, s) and ``RMS_LIM2`` (continuous current squared, A**2).
+        self.kernel_params = _v.frozen([self.time_constant, self.continuous_current**2])
+        #: State of the kernels, float64 (n,): the mean square currents (A**2).
+        self.kernel_state = start**2
+        self._shape = (n,)
+        self._dt = None  # the last step validated
 
     @property
     def rms(self) -> np.ndarray:
         """Current RMS estimate of each motor (A)."""
-        return np.sqrt(np.array(self._ms))
+        return np.sqrt(self.kernel_state)
 
     @property
     def over(self) -> np.ndarray:
         """Whether each motor's RMS estimate exceeds its continuous current."""
-        return np.array([m > c for m, c in zip(self._ms, self._lim2, strict=True)])
+        over = np.empty(self.n, dtype=np.bool_)
+        _k.rms_over(self.kernel_params, self.kernel_state, over)
+        return over
 
     def update(self, current, dt) -> np.ndarray:
         """Account for ``current`` (A, signed, shape ``(n,)``) held for ``dt`` seconds.
@@ -160,11 +186,15 @@ class RmsCurrentMonitor:
         Raises:
             ValueError: wrong shape or non-finite current, or ``dt`` not > 0.
         """
-        i = _v.vector("current", current, self.n)
-        if dt != self._dt:  # the filter gains change only with the step (fixed at 1 kHz)
-            dt = _v.finite_scalar("dt", dt, positive=True)
-            self._alpha = [-math.expm1(-dt / tau) for tau in self._tau_l]
-            self._dt = dt
-        ms = self._ms = [m + (x * x - m) * a
-                         for m, x, a in zip(self._ms, i, self._alpha, strict=True)]
-        return np.greater(ms, self._lim2)
+        if not (type(current) is np.ndarray and current.dtype is _v.F64
+                and current.shape == self._shape):
+            current = _v.one("current", current, self.n)
+        if dt != self._dt:  # checked once per step size (fixed at 1 kHz)
+            if not np.isfinite(current).all():  # the current's error comes first
+                _v.raise_for("current", _k.ERR_NONFINITE)
+            self._dt = _v.finite_scalar("dt", dt, positive=True)
+        over = np.empty(self.n, dtype=np.bool_)
+        status = _k.rms_update(self.kernel_params, self.kernel_state, current, self._dt, over)
+        if status < 0:
+            _v.raise_for("current", status)
+        return over
