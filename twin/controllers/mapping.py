@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from twin._jit import njit
 from twin.kinematics import CrsA465, HapticMaster
 from twin.kinematics._validate import check_rotation
 
@@ -22,6 +23,39 @@ R_MAP_DEFAULT = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 #: The slave's ready posture (Table 5.1 angles): upper arm up, forearm forward, tool down;
 #: the CRS model's ``home`` keyframe.
 Q_READY = np.array([0.0, np.pi / 2, 0.0, 0.0, -np.pi / 2, 0.0])
+
+
+@njit
+def map_pose(R_map, T_home, T_ready, scale, T_B_6, T_out):
+    """``T_out = T_0_6`` commanded for the master stylus pose ``T_B_6`` (the map above).
+
+    ``np.dot`` here is numpy's BLAS product: the same products in the same association as
+    the map's definition give the same bits as numpy's ``@`` (tests/test_parity.py)."""
+    R = np.ascontiguousarray(T_B_6[:3, :3])
+    H = np.ascontiguousarray(T_home[:3, :3])
+    S = np.ascontiguousarray(T_ready[:3, :3])
+    dR = np.dot(R, H.T)
+    Rc = np.dot(np.dot(np.dot(R_map, dR), R_map.T), S)
+    dp = np.empty(3)
+    for i in range(3):
+        dp[i] = T_B_6[i, 3] - T_home[i, 3]
+    p = np.dot(R_map, dp)
+    for i in range(3):
+        for j in range(3):
+            T_out[i, j] = Rc[i, j]
+        T_out[i, 3] = T_ready[i, 3] + scale * p[i]
+        T_out[3, i] = 0.0
+    T_out[3, 3] = 1.0
+
+
+@njit
+def map_wrench(R_map, w_0, w_B):
+    """A wrench [f; m] in {0} expressed in {B}: ``R_map^T`` applied to each half."""
+    f = np.dot(R_map.T, np.ascontiguousarray(w_0[:3]))
+    m = np.dot(R_map.T, np.ascontiguousarray(w_0[3:]))
+    for i in range(3):
+        w_B[i] = f[i]
+        w_B[3 + i] = m[i]
 
 
 @dataclass
@@ -40,15 +74,15 @@ class TeleopMap:
         if self.R_map.shape != (3, 3):
             raise ValueError(f"R_map: expected shape (3, 3), got {self.R_map.shape}")
         check_rotation("R_map", self.R_map)
+        self.R_map = np.ascontiguousarray(self.R_map)
+        self.T_master_home = np.ascontiguousarray(self.T_master_home, dtype=float)
+        self.T_slave_ready = np.ascontiguousarray(self.T_slave_ready, dtype=float)
 
     def master_to_slave(self, T_B_6: np.ndarray) -> np.ndarray:
         """Slave tool target ``T_0_6`` for the master stylus pose ``T_B_6``."""
-        Rm, H, S = self.R_map, self.T_master_home, self.T_slave_ready
-        dp = T_B_6[:3, 3] - H[:3, 3]
-        dR = T_B_6[:3, :3] @ H[:3, :3].T
-        T = np.eye(4)
-        T[:3, :3] = Rm @ dR @ Rm.T @ S[:3, :3]
-        T[:3, 3] = S[:3, 3] + self.scale * (Rm @ dp)
+        T = np.empty((4, 4))
+        map_pose(self.R_map, self.T_master_home, self.T_slave_ready, float(self.scale),
+                 np.ascontiguousarray(T_B_6, dtype=float), T)
         return T
 
     def slave_to_master_pose(self, T_0_6: np.ndarray) -> np.ndarray:
@@ -61,5 +95,6 @@ class TeleopMap:
 
     def wrench_to_master(self, w_0: np.ndarray) -> np.ndarray:
         """A wrench [f; m] in {0} expressed in {B} (rotation only; scaling is the renderer's)."""
-        Rt = self.R_map.T
-        return np.concatenate([Rt @ w_0[:3], Rt @ w_0[3:]])
+        out = np.empty(6)
+        map_wrench(self.R_map, np.ascontiguousarray(w_0, dtype=float), out)
+        return out

@@ -6,15 +6,26 @@ and closure residual) -> the force to render, ``w = scale * (slave wrench mapped
 the whole tau vector scaled down until every motor is within its limit (the direction of
 the rendered wrench is kept; clipping motors one by one would render a different wrench)
 -> currents ``tau / Kt`` -> the drives' voltages and direction signals.
+
+Kernels (``twin._jit.njit``; :class:`MasterController` and the compiled loop call them):
+
+* ``master_estimate(geom, residual_limit, q, T, last_pose) -> (residual, valid)``: the pose
+  of decoded angles ``q``; an invalid reading gets ``T = last_pose`` (held).
+* ``master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out)
+  -> (valid, limit_scale)``: the wrench to render and the motor torques, ``prm`` =
+  [feedback, force_scale, moment_scale, gravity_comp]; ``tau_g`` the counterbalance (N m).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from twin._jit import njit
 from twin.kinematics import HapticMaster
+from twin.kinematics._master_kernels import master_forward, master_joint_torques
 
 
 @dataclass
@@ -40,6 +51,10 @@ class MasterConfig:
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: must be a finite value >= 0, got {v}")
 
+    def kernel_params(self) -> np.ndarray:
+        return np.array([float(bool(self.feedback)), self.force_scale, self.moment_scale,
+                         float(bool(self.gravity_comp))])
+
 
 @dataclass
 class MasterOutput:
@@ -52,9 +67,101 @@ class MasterOutput:
     limit_scale: float  # factor applied to keep every motor within its limit (1 = none)
 
 
+# -- kernels ------------------------------------------------------------------------------------
+@njit
+def scale_ratio(tau, limit):
+    """max_i |tau_i| / limit_i (NaN if any term is NaN)."""
+    ratio = -math.inf
+    for i in range(tau.size):
+        r = abs(tau[i]) / limit[i]
+        if r > ratio or r != r:
+            ratio = r
+            if r != r:
+                break
+    return ratio
+
+
+@njit
+def master_estimate(geom, residual_limit, q, T, last_pose):
+    residual = master_forward(geom, q, T)
+    valid = abs(residual) <= residual_limit
+    for i in range(4):
+        for k in range(4):
+            if not math.isfinite(T[i, k]):
+                valid = False
+    if valid:
+        last_pose[:, :] = T
+    else:
+        T[:, :] = last_pose
+    return residual, valid
+
+
+@njit
+def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out):
+    n = q.size
+    any_w = False
+    for i in range(6):
+        w_out[i] = 0.0
+    if prm[0] != 0.0 and have_wrench:
+        for i in range(3):
+            w_out[i] = prm[1] * wrench_B[i]
+            w_out[3 + i] = prm[2] * wrench_B[3 + i]
+        for i in range(6):
+            if w_out[i] != 0.0:
+                any_w = True
+    if any_w:
+        master_joint_torques(geom, q, w_out, tau_out)
+    else:
+        for i in range(n):
+            tau_out[i] = 0.0
+    grav = prm[3] != 0.0
+    finite = True
+    for i in range(n):
+        if not math.isfinite(tau_out[i]) or (grav and not math.isfinite(tau_g[i])):
+            finite = False
+    if not finite:  # singular J^T J
+        w_out[:] = 0.0
+        tau_out[:] = 0.0
+        return False, 1.0
+    if grav:
+        # The counterbalance is served first; the rendered wrench is scaled within what is
+        # left, so its direction is kept and the logged wrench is the one rendered.
+        short = False
+        for i in range(n):
+            if limit[i] - abs(tau_g[i]) < 0.0:
+                short = True
+        if short:  # gravity alone exceeds a motor: scale everything, render nothing
+            ratio = scale_ratio(tau_g, limit)
+            for i in range(n):
+                tau_out[i] = tau_g[i] if ratio <= 1.0 else tau_g[i] / ratio
+            w_out[:] = 0.0
+            return True, 0.0
+    room = np.empty(n)
+    for i in range(n):
+        r = limit[i] - abs(tau_g[i]) if grav else limit[i] - 0.0
+        room[i] = r if r > 1e-300 else 1e-300
+    ratio = scale_ratio(tau_out, room)
+    factor = 1.0
+    if ratio > 1.0:
+        factor = 1.0 / ratio
+        for i in range(n):
+            tau_out[i] = tau_out[i] / ratio
+        for i in range(6):
+            w_out[i] = w_out[i] * factor
+    if grav:
+        for i in range(n):
+            tau_out[i] = tau_out[i] + tau_g[i]
+    else:
+        for i in range(n):
+            tau_out[i] = tau_out[i] + 0.0
+    return True, factor
+
+
+# -- Python API ---------------------------------------------------------------------------------
 def limit_by_scaling(tau: np.ndarray, limit: np.ndarray) -> tuple[np.ndarray, float]:
     """Scale the whole vector so that every |tau_i| <= limit_i; returns (tau, factor)."""
-    ratio = float(np.max(np.abs(tau) / limit))
+    tau = np.asarray(tau, float)
+    ratio = scale_ratio(np.ascontiguousarray(tau), np.ascontiguousarray(limit, dtype=float))
     if ratio <= 1.0:
         return tau, 1.0
     return tau / ratio, 1.0 / ratio
@@ -66,9 +173,9 @@ class MasterController:
     Args:
         encoders: decoder with ``decode(counts) -> angles`` (A1..A7, rad).
         stall_torque: per-motor torque limit (N m).
-        dt: control period (s).
         config: rendering options.
         gravity: optional ``gravity(q) -> tau`` counterbalance model.
+        kinematics: the analytic master (default: the prototype).
     """
 
     def __init__(self, encoders, stall_torque, config: MasterConfig | None = None,
@@ -77,42 +184,37 @@ class MasterController:
         self.cfg.validate()
         self.kin = HapticMaster() if kinematics is None else kinematics
         self.encoders = encoders
-        self.limit = np.asarray(self.cfg.torque_limit if self.cfg.torque_limit is not None
-                                else stall_torque, float)
+        self.limit = np.ascontiguousarray(self.cfg.torque_limit if self.cfg.torque_limit
+                                          is not None else stall_torque, dtype=float)
         self.gravity = gravity
-        self._last_pose = self.kin.home_pose.copy()
+        self.kernel_params = self.cfg.kernel_params()
+        if gravity is None:
+            self.kernel_params[3] = 0.0
+        #: The last accepted stylus pose (kernel state, shared with the compiled loop).
+        self.kernel_last_pose = self.kin.home_pose.copy()
+        self._zero7 = np.zeros(7)
 
     @property
     def last_pose(self) -> np.ndarray:
         """The last accepted stylus pose (held while readings are rejected)."""
-        return self._last_pose.copy()
+        return self.kernel_last_pose.copy()
 
     def step(self, counts, wrench_B: np.ndarray | None) -> MasterOutput:
         """One control tick: ``counts`` (A1..A7) and the slave wrench already expressed in
         {B} at the point mapped to O6 (N, N m; None: nothing to render)."""
-        q = np.asarray(self.encoders.decode(counts), float)
-        T, residual = self.kin.forward(q, return_residual=True)
-        residual = float(residual)
-        valid = bool(np.all(np.isfinite(T)) and abs(residual) <= self.cfg.residual_limit)
-        zero = np.zeros(7)
+        q = np.ascontiguousarray(self.encoders.decode(counts), dtype=float)
+        T = np.empty((4, 4))
+        geom = self.kin.kernel_geometry
+        residual, valid = master_estimate(geom, self.cfg.residual_limit, q, T,
+                                          self.kernel_last_pose)
+        w, tau = np.zeros(6), np.zeros(7)
         if not valid:
-            return MasterOutput(q, self._last_pose.copy(), residual, False, np.zeros(6), zero,
-                                1.0)
-        self._last_pose = T
-        w = np.zeros(6)
-        if self.cfg.feedback and wrench_B is not None:
-            w[:3] = self.cfg.force_scale * wrench_B[:3]
-            w[3:] = self.cfg.moment_scale * wrench_B[3:]
-        tau_w = self.kin.joint_torques(q, w) if np.any(w) else zero.copy()
-        tau_g = (self.gravity(q) if self.cfg.gravity_comp and self.gravity is not None
-                 else zero)
-        if not (np.all(np.isfinite(tau_w)) and np.all(np.isfinite(tau_g))):
-            return MasterOutput(q, T, residual, False, np.zeros(6), zero, 1.0)  # singular J^T J
-        # The counterbalance is served first; the rendered wrench is scaled within what is
-        # left, so its direction is kept and the logged wrench is the one rendered.
-        room = self.limit - np.abs(tau_g)
-        if np.any(room < 0):  # gravity alone exceeds a motor: scale everything, render nothing
-            tau_g, _ = limit_by_scaling(tau_g, self.limit)
-            return MasterOutput(q, T, residual, True, np.zeros(6), tau_g, 0.0)
-        tau_w, factor = limit_by_scaling(tau_w, np.maximum(room, 1e-300))
-        return MasterOutput(q, T, residual, True, w * factor, tau_w + tau_g, factor)
+            return MasterOutput(q, T, float(residual), False, w, tau, 1.0)
+        tau_g = self._zero7
+        if self.kernel_params[3]:
+            tau_g = np.ascontiguousarray(self.gravity(q), dtype=float)
+        have = wrench_B is not None
+        wB = np.ascontiguousarray(wrench_B if have else np.zeros(6), dtype=float)
+        ok, factor = master_render(geom, self.kernel_params, q, have, wB, tau_g, self.limit, w,
+                                   tau)
+        return MasterOutput(q, T, float(residual), bool(ok), w, tau, float(factor))

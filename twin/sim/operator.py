@@ -12,6 +12,13 @@ hand mass 0.2-1 kg (e.g. Hogan, "Controlling impedance at the man/machine interf
 Kuchenbecker, Park and Niemeyer, "Characterizing the human wrist for improved haptic
 interaction", 2003, report wrist stiffness of order 0.1-1 N m/rad).  Defaults: 400 N/m,
 8 N s/m, 0.5 N m/rad, 0.02 N m s/rad, 0.3 kg.
+
+Kernel ``operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, xfrc,
+body_mass, body_inertia, active, T_hand, twist, sc, wrench_B)``: the grip wrench of one tick
+into ``xfrc_applied`` of the stylus body (after kinematics are current).  ``prm`` = [K, D,
+K_rot, D_rot, hand mass, gravity (3)]; ``ints`` = [stylus body, hand body (-1: none), master
+base site, stylus site, tool body, tool site, slave base site, handle site] (the loop's
+index array); ``sc`` = (vel (6,), quat (4,), rotvec (3,), R_goal R^T (9,)) scratch.
 """
 
 from __future__ import annotations
@@ -21,6 +28,13 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from twin._jit import njit
+
+from ._mjc import MJ, ccall
+
+_F_OBJVEL, _F_MAT2QUAT, _F_QUAT2VEL = 6, 7, 8  # positions in twin.sim._mjc.MJ.table()
+_MJOBJ_SITE = 6  # mujoco.mjtObj.mjOBJ_SITE
 
 
 @dataclass
@@ -43,6 +57,55 @@ class Grip:
 Script = Callable[[float], "tuple[np.ndarray, np.ndarray] | None"]
 
 
+@njit
+def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, xfrc,
+                   body_mass, body_inertia, active, T_hand, twist, sc, wrench_B):
+    # Products are numpy's (np.dot, BLAS), associated as in the equations of the class doc.
+    body, hand, sb, handle = ints[0], ints[1], ints[2], ints[7]
+    for i in range(6):
+        xfrc[body, i] = 0.0
+    if not active:  # the hand has left the stylus: its mass goes with it
+        wrench_B[:] = 0.0
+        if hand >= 0 and body_mass[hand] > 0:
+            body_mass[hand] = 0.0
+            body_inertia[hand, :] = 0.0
+        return
+    vel, quat, rv, RR = sc
+    ccall(fn[_F_OBJVEL], (m_addr, d_addr, _MJOBJ_SITE, handle, vel.ctypes.data, 0))
+    Rb = site_xmat[sb].reshape((3, 3))  # {B} in the world
+    R = site_xmat[handle].reshape((3, 3))
+    p = site_xpos[handle]
+    p_goal = site_xpos[sb] + np.dot(Rb, np.ascontiguousarray(T_hand[:3, 3]))
+    R_goal = np.dot(Rb, np.ascontiguousarray(T_hand[:3, :3]))
+    v_hand = np.dot(Rb, np.ascontiguousarray(twist[:3]))
+    w_hand = np.dot(Rb, np.ascontiguousarray(twist[3:]))
+    f = np.empty(3)
+    m = np.empty(3)
+    for i in range(3):
+        # The arm carries the hand's own weight; the grip spring only transmits the rest.
+        f[i] = (prm[0] * (p_goal[i] - p[i]) + prm[1] * (v_hand[i] - vel[3 + i])
+                - prm[4] * prm[5 + i])
+    # rotation vector of R_goal R^T (MuJoCo's C routines)
+    RR[:] = np.dot(R_goal, R.T).ravel()
+    ccall(fn[_F_MAT2QUAT], (quat.ctypes.data, RR.ctypes.data))
+    ccall(fn[_F_QUAT2VEL], (rv.ctypes.data, quat.ctypes.data, 1.0))
+    for i in range(3):
+        m[i] = prm[2] * rv[i] + prm[3] * (w_hand[i] - vel[i])
+    r0 = p[0] - xipos[body, 0]
+    r1 = p[1] - xipos[body, 1]
+    r2 = p[2] - xipos[body, 2]
+    for i in range(3):
+        xfrc[body, i] = f[i]
+    xfrc[body, 3] = m[0] + (r1 * f[2] - r2 * f[1])
+    xfrc[body, 4] = m[1] + (r2 * f[0] - r0 * f[2])
+    xfrc[body, 5] = m[2] + (r0 * f[1] - r1 * f[0])
+    fB = np.dot(Rb.T, f)
+    mB = np.dot(Rb.T, m)
+    for i in range(3):
+        wrench_B[i] = fB[i]
+        wrench_B[3 + i] = mB[i]
+
+
 class Operator:
     """Applies the grip wrench of a scripted hand to the master's stylus."""
 
@@ -53,41 +116,28 @@ class Operator:
         self.script = script
         self.body = master.body_stylus
         self.hand_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "operator_hand")
-        self._vel = np.zeros(6)
-        self._q, self._rv = np.zeros(4), np.zeros(3)
+        self._sc = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
+        self.fn = np.array(MJ.table(), dtype=np.uint64)
         self.wrench_B = np.zeros(6)  # the last grip wrench on the stylus, in {B} (N, N m)
+
+    def kernel_params(self) -> np.ndarray:
+        g = self.grip
+        return np.concatenate([[g.stiffness, g.damping, g.rot_stiffness, g.rot_damping,
+                                g.hand_mass], np.asarray(self.model.opt.gravity, float)])
+
+    def kernel_ints(self) -> np.ndarray:
+        """The index array of the kernel (the loop's layout, see the module docstring)."""
+        ms = self.master
+        return np.array([self.body, self.hand_body, ms.site_base, ms.site_stylus, -1, -1, -1,
+                         ms.site_handle], dtype=np.int64)
 
     def apply(self, t: float) -> None:
         """Set ``xfrc_applied`` of the stylus for time ``t`` (after kinematics are current)."""
-        d, g = self.data, self.grip
-        d.xfrc_applied[self.body] = 0.0
+        m, d = self.model, self.data
         target = self.script(t)
-        if target is None:  # the hand has left the stylus: its mass goes with it
-            self.wrench_B[:] = 0.0
-            if self.hand_body >= 0 and self.model.body_mass[self.hand_body] > 0:
-                self.model.body_mass[self.hand_body] = 0.0
-                self.model.body_inertia[self.hand_body] = 0.0
-            return
-        T_hand, twist = target
-        Tb = self.master.T_world_base()
-        Rb, pb = Tb[:3, :3], Tb[:3, 3]
-        site = self.master.site_handle
-        p = d.site_xpos[site]
-        R = d.site_xmat[site].reshape(3, 3)
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, site, self._vel, 0)
-        w, v = self._vel[:3], self._vel[3:]  # world frame, rotation first
-        p_goal = pb + Rb @ T_hand[:3, 3]
-        R_goal = Rb @ T_hand[:3, :3]
-        # The arm carries the hand's own weight; the grip spring only transmits the rest.
-        f = (g.stiffness * (p_goal - p) + g.damping * (Rb @ twist[:3] - v)
-             - g.hand_mass * self.model.opt.gravity)
-        # rotation vector of R_goal R^T (MuJoCo's C routines: the 1 kHz loop calls this)
-        mujoco.mju_mat2Quat(self._q, np.ascontiguousarray(R_goal @ R.T).ravel())
-        mujoco.mju_quat2Vel(self._rv, self._q, 1.0)
-        m = g.rot_stiffness * self._rv + g.rot_damping * (Rb @ twist[3:] - w)
-        r = p - d.xipos[self.body]
-        d.xfrc_applied[self.body, :3] = f
-        d.xfrc_applied[self.body, 3:] = m + np.array([r[1] * f[2] - r[2] * f[1],
-                                                      r[2] * f[0] - r[0] * f[2],
-                                                      r[0] * f[1] - r[1] * f[0]])
-        self.wrench_B[:3], self.wrench_B[3:] = Rb.T @ f, Rb.T @ m
+        T_hand, twist = (np.eye(4), np.zeros(6)) if target is None else target
+        operator_apply(self.fn, np.uint64(m._address), np.uint64(d._address),
+                       self.kernel_params(), self.kernel_ints(), d.site_xpos, d.site_xmat,
+                       d.xipos, d.xfrc_applied, m.body_mass, m.body_inertia,
+                       target is not None, np.ascontiguousarray(T_hand, dtype=float),
+                       np.ascontiguousarray(twist, dtype=float), self._sc, self.wrench_B)

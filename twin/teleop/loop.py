@@ -1,35 +1,52 @@
 """The coupled teleoperation loop: one process, physics and control at 1 kHz, one scene.
 
-Per tick (``mj_step1`` / ``mj_step2`` split, MuJoCo's pattern for control):
-1. ``mj_step1`` brings positions, velocities and constraints up to date.
-2. The devices are sensed as the real ones are: master encoder counts, slave joint encoder
-   angles, the F/T sensor (from the previous step's constraint forces: one tick old, as a
-   sampled sensor is).
-3. The controllers run on those readings only; the watchdog checks them.
-4. Master currents go through the drive model; the torque the motors make is
-   ``Kt * I_delivered``; the slave gets its joint torques; the operator's grip and any
-   external push are applied.
-5. The tick is logged; ``mj_step2`` integrates.
+:class:`TeleopLoop` builds the scene, the device models, the controllers and the operator,
+and runs them in blocks of ticks compiled as one kernel (:func:`twin.teleop.kernel.run_block`:
+``mj_step1`` -> sense -> control -> guard -> actuate -> record -> ``mj_step2`` per tick).
+Python runs once per block: it evaluates the operator's script and the pushes for the
+block's times, draws the F/T noise, and turns the kernel's event codes into text.
+
+The kernel sees everything as arrays that the Python objects own (``kernel_state`` /
+``kernel_params`` of the encoders, drives, motors, F/T sensor, watchdog and controllers),
+so those objects tell the truth after a block (``loop.watchdog.tripped``,
+``loop.slave_ctrl.q_cmd``, ...).  Argument groups of the kernel, built once here:
+
+* ``mjb``: MuJoCo's buffers, in place: qpos, qvel, ctrl, xfrc_applied, site_xpos,
+  site_xmat, xipos, sensordata, body_mass, body_inertia, warning counters, xpos, xmat,
+  eq_data.
+* ``idx``: master motor qpos, dof, actuators; slave qpos, dof, actuators; F/T sensordata
+  addresses; ``ints`` (stylus body, hand body, master base site, stylus site, tool body,
+  tool site, slave base site, handle site); the master's connect ids and their bodies.
+* ``dev``: encoder params/state, drive params, Kt, RMS params/state, F/T params/state.
+* ``ctl``: master geometry, render params, torque limit, last pose; the map (R_map, home,
+  ready); the F/T calibration (R_6_ft, p_6_ft); CRS geometry, limits, weights; slave
+  params/state; the sigmoid's params/start/goal/scalars.
+* ``gsd``: the gravity model's scratch data (twin.sim.gravity).
+* ``op``: operator params, per-tick hand targets, twists and activity of the block,
+  scratch, last grip wrench; ``push``: per-tick push forces of the block.
 """
 
 from __future__ import annotations
 
 import math
-import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
 from twin.controllers.mapping import TeleopMap
-from twin.controllers.master import MasterConfig, MasterController, MasterOutput
+from twin.controllers.master import MasterConfig, MasterController
 from twin.controllers.slave import SlaveConfig, SlaveController
 from twin.hardware import DriveBank, EncoderBank, ForceTorqueSensor, MotorBank
+from twin.hardware.ft_sensor import TARE_SAMPLES
+from twin.log.ticks import TELEOP_LAYOUT
+from twin.sim._mjc import MJ
 from twin.sim.gravity import MasterGravity, SlaveGravity
 from twin.sim.operator import Grip, Operator
 from twin.sim.scene import Scene, TableSpec
 
-from .safety import Watchdog
+from . import kernel as K
+from .safety import Watchdog, rearm_event, trip_event
 
 #: Slave joint encoder resolution (rad per count), an ESTIMATE: the CRS A465's joint angles
 #: are read by incremental encoders on geared servos; 1000 lines x 4 (quadrature) x 100:1
@@ -39,16 +56,24 @@ SLAVE_COUNTS_PER_REV = 400_000
 #: Consecutive speed-limited set-points before an event is logged (20 ms at 1 kHz).
 SPEED_EVENT_TICKS = 20
 
+#: Ticks per block: the log's unit of loss (a killed run loses at most two blocks, 100 ms).
+BLOCK_TICKS = 50
+
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
+
+_MJ_WARNINGS = ("mjWARN_INERTIA", "mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL", "mjWARN_VGEOMFULL",
+                "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
 
 
 @dataclass
 class Push:
     """An external force on the slave's tool point (world = slave base frame), e.g. a hand
-    pressing on the tool beyond the F/T sensor: ``force(t) -> (3,)`` in N."""
+    pressing on the tool beyond the F/T sensor: ``force(t) -> (3,)`` in N; ``batch(ts) ->
+    (n, 3)``, if given, evaluates a block of times at once."""
 
-    force: object  # callable t -> np.ndarray(3)
+    force: Callable[[float], np.ndarray]
+    batch: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 @dataclass
@@ -64,26 +89,45 @@ class LoopConfig:
     ft_noise: float = 0.05  # N (torque noise is this times 0.01 m), estimate of a 65 N sensor
     ft_bias: float = 0.2  # N, constant offset removed by the tare
     tare_at: float = 0.05  # s: tare the F/T sensor after this settling time
-    log_every: int = 1  # log every n-th tick (1 = 1 kHz)
     command_period: float = 0.001  # s: the slave receives a new set-point this often
     #: Wall-clock budget of one controller tick (s); exceeding it counts as a missed tick
     #: (the watchdog trips).  None: no deadline (headless runs are not real time).
     deadline: float | None = None
 
 
-class TeleopLoop:
-    """Builds the scene, the device models, the controllers and the operator; runs them."""
+def _script_block(script, ts):
+    """(T (n, 4, 4), twist (n, 6), active (n,)) of a script over the times ``ts``."""
+    batch = getattr(script, "batch", None)
+    if batch is not None:
+        return batch(ts)
+    n = len(ts)
+    T, tw, act = np.zeros((n, 4, 4)), np.zeros((n, 6)), np.zeros(n)
+    for k, t in enumerate(ts.tolist()):
+        target = script(t)
+        if target is not None:
+            T[k], tw[k], act[k] = target[0], target[1], 1.0
+    return T, tw, act
 
-    def __init__(self, cfg: LoopConfig, script, push: Push | None = None, logger=None):
+
+class TeleopLoop:
+    """Builds the scene, the device models, the controllers and the operator; runs them.
+
+    Args:
+        cfg: the loop's configuration.
+        script: the operator's hand motion (``twin.scenarios.scripts``), or None (no hand).
+        push: an external push on the slave's tool, or None.
+    """
+
+    def __init__(self, cfg: LoopConfig, script=None, push: Push | None = None):
         self.cfg = cfg
         self.scene = Scene.load(cfg.table, hand_mass=cfg.grip.hand_mass if script else 0.0)
         self.model, self.data = self.scene.model, self.scene.data
-        m = self.model
+        m, d = self.model, self.data
         if abs(m.opt.timestep - cfg.control_dt) > 1e-12:
             raise ValueError(f"control_dt: {cfg.control_dt} s differs from the scene's "
                              f"physics step {m.opt.timestep} s")
         self.rng = np.random.default_rng(cfg.seed)
-        self.master_sim, self.slave_sim = self.scene.master, self.scene.slave
+        self.master_sim, self.slave_sim = ms, ss = self.scene.master, self.scene.slave
         # Device models (what the controllers see).
         self.encoders = EncoderBank.master()
         self.drives = DriveBank.master()
@@ -94,230 +138,249 @@ class TeleopLoop:
         self.slave_step = 2 * math.pi / SLAVE_COUNTS_PER_REV
         # Controllers.
         self.map = TeleopMap(scale=cfg.position_scale)
-        gravity_m = MasterGravity() if cfg.master.gravity_comp else None
+        # The counterbalance's mass model is the scene's own (a private MjData of it).
+        self.master_gravity = MasterGravity(m, prefix=ms.prefix)
+        gravity_m = self.master_gravity if cfg.master.gravity_comp else None
         # The torque each motor can really make through its drive (the D/A range caps it
         # below stall, docs/hardware.md): the renderer scales the whole vector within it.
         reachable = np.minimum(self.motors.stall_torque, self.motors.kt * self.drives.max_current)
         self.master_ctrl = MasterController(self.encoders, reachable, cfg.master,
                                             gravity=gravity_m)
+        # The feed-forward's mass model is the scene's own (a private MjData of it).
+        self.slave_gravity = SlaveGravity(m, prefix=ss.prefix)
         self.slave_ctrl = SlaveController(cfg.control_dt, cfg.slave,
-                                          q0=self.slave_sim.joint_angles(),
-                                          gravity=SlaveGravity() if cfg.slave.gravity_ff
-                                          else None, command_period=cfg.command_period)
+                                          q0=ss.joint_angles(), gravity=self.slave_gravity
+                                          if cfg.slave.gravity_ff else None,
+                                          command_period=cfg.command_period)
         self.watchdog = Watchdog()
-        self.operator = (Operator(m, self.data, self.master_sim, script, cfg.grip)
-                         if script else None)
+        self.script = script
+        self.operator = Operator(m, d, ms, script, cfg.grip) if script else None
         self.push = push
-        self.logger = logger
-        # Constant sensor-to-tool geometry, known by calibration (not read each tick).
-        self._ft_calibration()
         # Continuous-rating watch: RMS current over a thermal time constant (an estimate of
         # the order of a winding's, 20 s; the thesis and our data give none).
         self.rms = self.motors.rms_monitor(20.0)
-        self._over_rms = False
-        self.tick_index = 0
-        self.stats = dict(ticks=0, violation_max=0.0, watchdog_trips=0, saturated_ticks=0,
-                          unreachable_ticks=0, rejected_readings=0, mujoco_warnings=0,
-                          speed_limited_events=0,
-                          controller_time=[])
-        self._tared = False
-        self._saturated = False
-        self._speed_run = 0
-        self._unreachable = False
-        self._ft_saturated = False
-        self._warnings = 0
-        # Views of MuJoCo's warning counters, taken once: indexing d.warning builds wrapper
-        # objects, ~140 us per tick for the eight of them.
-        self._warning_stats = [self.data.warning[i] for i in range(len(self.data.warning))]
         self._command_every = max(1, round(cfg.command_period / cfg.control_dt))
-        self.events: list[tuple[str, str]] = []
+        self.events: list[tuple[float, str, str]] = []
+        self.controller_time: list[np.ndarray] = []
+        self._build_kernel_args()
 
     # -- set-up -------------------------------------------------------------------------------
     def _ft_calibration(self):
+        """Constant sensor-to-tool geometry, known by calibration (not read each tick)."""
         d, s = self.data, self.slave_sim
         R_tool = d.site_xmat[s.site_tool].reshape(3, 3)
         R_ft = d.site_xmat[s.site_ft].reshape(3, 3)
-        self.R_6_ft = R_tool.T @ R_ft
-        self.p_6_ft = R_tool.T @ (d.site_xpos[s.site_ft] - d.site_xpos[s.site_tool])
-        self.tool_body = self.model.site_bodyid[s.site_tool]
+        p = d.site_xpos[s.site_ft] - d.site_xpos[s.site_tool]
+        return np.ascontiguousarray(R_tool.T @ R_ft), np.ascontiguousarray(R_tool.T @ p)
 
-    # -- one tick -------------------------------------------------------------------------------
-    def tick(self) -> None:
+    def _build_kernel_args(self):
         m, d, cfg = self.model, self.data, self.cfg
         ms, ss = self.master_sim, self.slave_sim
-        mujoco.mj_step1(m, d)
-        t = d.time
-        # 2. sense: what the real controller would read
-        counts = self.encoders.read(d.qpos[ms.motor_qpos])
-        q_s = np.floor(d.qpos[ss.qpos_adr] / self.slave_step + 0.5) * self.slave_step
-        if not self._tared and t >= cfg.tare_at:
-            self.ft.tare()  # the next 100 samples, with the slave at rest at its ready pose
-            self._tared = True
-        raw = ss.ft_reading()
-        # A faulty (non-finite) sample is passed on as NaN for the watchdog to catch.
-        if np.all(np.isfinite(raw)):
-            reading = self.ft.read(raw, t)
-            ft = reading.wrench
-            sat = bool(np.any(reading.saturated))
-            if sat and not self._ft_saturated:
-                self.events.append(("warning", "slave: F/T sensor saturated"))
-            self._ft_saturated = sat
+        i64 = np.int64
+        self._fn = np.array(MJ.table(), dtype=np.uint64)
+        self._mjb = (d.qpos, d.qvel, d.ctrl, d.xfrc_applied, d.site_xpos, d.site_xmat, d.xipos,
+                     d.sensordata, m.body_mass, m.body_inertia, d.warning.number, d.xpos,
+                     d.xmat, m.eq_data)
+        tool_body = int(m.site_bodyid[ss.site_tool])
+        hand = self.operator.hand_body if self.operator else -1
+        ints = np.array([ms.body_stylus, hand, ms.site_base, ms.site_stylus, tool_body,
+                         ss.site_tool, ss.site_base, ms.site_handle], dtype=i64)
+        eq_ids = np.ascontiguousarray(ms.eq_ids, dtype=i64)
+        eq_body = np.ascontiguousarray(np.stack([m.eq_obj1id[eq_ids], m.eq_obj2id[eq_ids]], 1),
+                                       dtype=i64)
+        ft_adr = np.r_[np.arange(ss.ft_force_adr.start, ss.ft_force_adr.stop),
+                       np.arange(ss.ft_torque_adr.start, ss.ft_torque_adr.stop)].astype(i64)
+        self._idx = tuple(np.ascontiguousarray(a, dtype=i64) for a in (
+            ms.motor_qpos, ms.motor_dof, ms.actuators, ss.qpos_adr, ss.dof_adr, ss.actuators,
+            ft_adr)) + (ints, eq_ids, eq_body)
+        self._dev = (self.encoders.kernel_params, self.encoders.kernel_state,
+                     self.drives.kernel_params, np.ascontiguousarray(self.motors.kt),
+                     self.rms.kernel_params, self.rms.kernel_state, self.ft.kernel_params,
+                     self.ft.kernel_state)
+        mc, sc_, mp, arm = self.master_ctrl, self.slave_ctrl, self.map, self.slave_ctrl.arm
+        R_6_ft, p_6_ft = self._ft_calibration()
+        sm = sc_.smoother
+        self._ctl = (mc.kin.kernel_geometry, mc.kernel_params, mc.limit, mc.kernel_last_pose,
+                     mp.R_map, mp.T_master_home, mp.T_slave_ready, R_6_ft, p_6_ft,
+                     arm.kernel_geometry, arm.kernel_limits, arm.kernel_weights,
+                     sc_.kernel_params, sc_.kernel_state, sm.kernel_params, sm.start, sm.goal,
+                     sm.scalars)
+        self._gsd = self.slave_gravity.kernel_data
+        self._mgd = self.master_gravity.kernel_data
+        lp = np.zeros(K.LP_SIZE)
+        lp[K.LP_DT] = cfg.control_dt
+        lp[K.LP_TARE_AT] = cfg.tare_at
+        lp[K.LP_COMMAND_EVERY] = self._command_every
+        lp[K.LP_DEADLINE] = -1.0 if cfg.deadline is None else cfg.deadline
+        lp[K.LP_SLAVE_STEP] = self.slave_step
+        lp[K.LP_RESIDUAL_LIMIT] = cfg.master.residual_limit
+        lp[K.LP_SCALE] = self.map.scale
+        lp[K.LP_SPEED_EVENT] = SPEED_EVENT_TICKS
+        lp[K.LP_TARE_SAMPLES] = TARE_SAMPLES
+        lp[K.LP_REARM] = self.watchdog.rearm_ticks
+        lp[K.LP_HAS_OPERATOR] = 1.0 if self.operator else 0.0
+        lp[K.LP_HAS_PUSH] = 1.0 if self.push else 0.0
+        lp[K.LP_GRAVITY_FF] = 1.0 if cfg.slave.gravity_ff else 0.0
+        self._lp = lp
+        self._ls = np.zeros(K.LS_SIZE)
+        self._ls[K.LS_TIME] = d.time
+        self._ls[K.LS_WARN0:K.LS_WARN0 + len(d.warning.number)] = d.warning.number
+        f, i, b = np.float64, np.int64, np.bool_
+        shapes = [(7, f), (7, i), (6, f), (6, f), (6, b), (7, f), ((4, 4), f), (6, f), (7, f),
+                  ((4, 4), f), ((4, 4), f), ((8, 6), f), (6, f), (6, f), (6, f), (7, f),
+                  (6, f), (6, f), (6, f), (6, f), (2, i), (7, f), (7, f), (7, i), (7, i),
+                  (7, f), (7, b), (7, f), (7, b), ((3, 3), f), (3, f), (9, f), (4, f),
+                  ((4, 4), f)]
+        self._sc = tuple(np.zeros(s, dtype=t) for s, t in shapes)
+        self._tk = np.zeros(K.TK_SIZE)
+        self.rows = np.zeros((BLOCK_TICKS, TELEOP_LAYOUT.width))
+        self._ev = np.zeros((4 * BLOCK_TICKS + 16, 4))
+        self._noise = np.zeros((0, 6))
+        self._noisy = bool(np.any(self.ft.noise_std > 0))
+        op_prm = self.operator.kernel_params() if self.operator else np.zeros(8)
+        self._op_sc = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
+        self._op_wrench = self.operator.wrench_B if self.operator else np.zeros(6)
+        self._op_prm = op_prm
+
+    # -- running --------------------------------------------------------------------------------
+    @property
+    def tick_index(self) -> int:
+        return int(self._ls[K.LS_TICK])
+
+    def _block_times(self, n: int) -> np.ndarray:
+        """The times of the next n ticks, accumulated as mj_step2 advances d.time."""
+        ts = np.empty(n)
+        t, dt = float(self._ls[K.LS_TIME]), self.model.opt.timestep
+        for k in range(n):
+            ts[k] = t
+            t = t + dt
+        return ts
+
+    def _refill_noise(self, n: int) -> None:
+        """At least n rows of F/T noise after the cursor, drawn in order from the run's rng:
+        one row per sensor sample, whenever it is taken, as the sensor's own read would."""
+        cur = int(self._ls[K.LS_NOISE_CURSOR])
+        left = self._noise[cur:]
+        if len(left) >= n:
+            return
+        if self._noisy:
+            new = self.rng.standard_normal((BLOCK_TICKS, 6))
         else:
-            ft = np.full(6, np.nan)
-        # 3. control
-        t0 = time.perf_counter()
-        try:
-            out, T_cmd, tau_s = self._control(t, counts, q_s, ft)
-            produced = cfg.deadline is None or time.perf_counter() - t0 <= cfg.deadline
-        except Exception as exc:  # a controller fault is a missed tick: make it safe
-            produced = False
-            self.events.append(("error", f"controller: {type(exc).__name__}: {exc}"))
-            out = MasterOutput(np.full(7, np.nan), self.master_ctrl.last_pose,
-                               float("nan"), False, np.zeros(6), np.zeros(7), 1.0)
-            T_cmd = self.map.master_to_slave(out.T_B_6)
-            tau_s = self._hold_slave(q_s, t)
-        ok = self.watchdog.check(produced, counts, ft, out.tau, tau_s)
-        if not ok and produced:
-            tau_s = self._hold_slave(q_s, t)
-        drive = self.drives.command(out.tau / self.motors.kt if ok else np.zeros(7))
-        self.stats["controller_time"].append(time.perf_counter() - t0)
-        # 4. actuate (never a non-finite value)
-        tau_m = self.motors.torque(drive.current) if ok else np.zeros(7)
-        if not np.all(np.isfinite(tau_s)):
-            tau_s = np.zeros(6)
-        d.ctrl[ms.actuators] = tau_m
-        d.ctrl[ss.actuators] = tau_s
-        d.xfrc_applied[:] = 0.0
+            new = np.zeros((BLOCK_TICKS, 6))
+        self._noise = np.ascontiguousarray(np.concatenate([left, new]))
+        self._ls[K.LS_NOISE_CURSOR] = 0.0
+
+    def run(self, n: int = BLOCK_TICKS) -> np.ndarray:
+        """Run ``n`` (<= BLOCK_TICKS) ticks; returns their rows (a view, valid until the next
+        call) and appends their events to ``self.events``."""
+        if not 0 < n <= BLOCK_TICKS:
+            raise ValueError(f"n: must be in 1..{BLOCK_TICKS} ticks, got {n}")
+        ts = self._block_times(n)
         if self.operator is not None:
-            self.operator.apply(t)
+            T, tw, act = _script_block(self.script, ts)
+            op = (self._op_prm, np.ascontiguousarray(T), np.ascontiguousarray(tw),
+                  np.ascontiguousarray(act, dtype=float), self._op_sc, self._op_wrench)
+        else:
+            op = (self._op_prm, np.zeros((1, 4, 4)), np.zeros((1, 6)), np.zeros(1),
+                  self._op_sc, self._op_wrench)
         if self.push is not None:
-            f = np.asarray(self.push.force(t), float)
-            body = self.tool_body
-            d.xfrc_applied[body, :3] += f
-            d.xfrc_applied[body, 3:] += _cross(d.site_xpos[ss.site_tool] - d.xipos[body], f)
-        # 5. log and integrate
-        viol = float(ms.closure_violation().max())
-        st = self.stats
-        st["violation_max"] = max(st["violation_max"], viol)
-        over = bool(np.any(self.rms.update(drive.current, cfg.control_dt)))
-        if over and not self._over_rms:
-            self.events.append(("warning", "master: a motor's RMS current exceeds its "
-                                           "continuous rating"))
-        self._over_rms = over
-        sat = bool(np.any(drive.saturated))
-        if sat:
-            st["saturated_ticks"] += 1
-        if sat and not self._saturated:
-            self.events.append(("warning", "master: drive saturated"))
-        self._saturated = sat
-        self.events.extend(self.watchdog.pop_events())
-        st["watchdog_trips"] = self.watchdog.trips
-        if self.logger is not None and self.tick_index % cfg.log_every == 0:
-            self._log(t, out, tau_s, tau_m, drive, counts, ft, T_cmd, viol)
-        elif self.logger is None:
-            self.events.clear()
-        mujoco.mj_step2(m, d)
-        n_warn = sum(w.number for w in self._warning_stats)
-        if n_warn > self._warnings:  # e.g. a NaN acceleration: MuJoCo resets the state
-            self.events.append(("error", f"simulator: {n_warn - self._warnings} MuJoCo "
-                                         "warning(s) this tick (unstable or non-finite state)"))
-            self._warnings = n_warn
-            st["mujoco_warnings"] = n_warn
-        self.tick_index += 1
-        st["ticks"] = self.tick_index
+            if self.push.batch is not None:
+                push = np.ascontiguousarray(self.push.batch(ts), dtype=float)
+            else:
+                push = np.array([np.asarray(self.push.force(t), float) for t in ts.tolist()])
+        else:
+            push = np.zeros((1, 3))
+        self._refill_noise(n)
+        d = self.data
+        K.run_block(n, self._fn, np.uint64(self.model._address), np.uint64(d._address),
+                    self._lp, self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd,
+                    self._mgd, op, push, self.watchdog.kernel_state, self._noise, self._tk,
+                    self._sc, self.rows, self._ev)
+        self._events_to_text()
+        self.controller_time.append(self.rows[:n, _TIMING].copy())
+        return self.rows[:n]
 
-    def _control(self, t, counts, q_s, ft):
-        """Both controllers on this tick's readings: (master output, slave pose command,
-        slave joint torques)."""
-        cfg = self.cfg
-        sensing = not self.ft.taring and t >= cfg.tare_at and np.all(np.isfinite(ft))
-        w_B = self._slave_wrench_in_master(q_s, ft) if sensing else None
-        out = self.master_ctrl.step(counts, w_B)
-        if not out.valid:
-            self.stats["rejected_readings"] += 1
-        T_cmd = self.map.master_to_slave(out.T_B_6)
-        held = not out.valid or self.watchdog.tripped
-        if self.tick_index % self._command_every == 0 and not held:
-            reachable = self.slave_ctrl.set_target(T_cmd)
-            if not reachable:
-                self.stats["unreachable_ticks"] += 1
-                if not self._unreachable:
-                    self.events.append(("warning", "slave: command unreachable, holding the "
-                                                   "last reachable pose"))
-            elif self._unreachable:
-                self.events.append(("info", "slave: command reachable again"))
-            self._unreachable = not reachable
-        # A one-count step of the master's encoders can exceed a joint's speed limit for a
-        # single 1 ms set-point (the limiter then spreads it over two); report only a limit
-        # that lasts, SPEED_EVENT_TICKS set-points in a row.
-        self._speed_run = self._speed_run + 1 if self.slave_ctrl.speed_limited else 0
-        if self._speed_run == SPEED_EVENT_TICKS:
-            self.events.append(("warning", "slave: command speed-limited for "
-                                           f"{SPEED_EVENT_TICKS} set-points in a row"))
-            self.stats["speed_limited_events"] += 1
-        return out, T_cmd, self.slave_ctrl.torques(q_s, t)
+    def step(self, n: int = BLOCK_TICKS) -> np.ndarray:
+        """``run(n)``: the entry point ``twin run`` drives (a test may wrap it)."""
+        return self.run(n)
 
-    def _hold_slave(self, q_s, t):
-        """Torques holding the slave's last good command (zero if even that fails)."""
-        try:
-            tau = self.slave_ctrl.torques(q_s, t)
-        except Exception:
-            return np.zeros(6)
-        return tau if np.all(np.isfinite(tau)) else np.zeros(6)
+    def tick(self) -> None:
+        """One tick (a block of one)."""
+        self.run(1)
 
-    def _slave_wrench_in_master(self, q_s, ft):
-        """F/T reading (sensor frame, force on the tool) -> wrench at the tool point in {0}
-        -> rotated into {B}."""
-        T = self.slave_ctrl.arm.forward(q_s)
-        R_ft = T[:3, :3] @ self.R_6_ft
-        f0 = R_ft @ ft[:3]
-        m_ft = R_ft @ ft[3:]
-        r = T[:3, :3] @ self.p_6_ft  # sensor origin relative to the tool point, in {0}
-        m_tool = m_ft + _cross(r, f0)  # moment about the tool point
-        return self.map.wrench_to_master(np.concatenate([f0, m_tool]))
+    def _events_to_text(self) -> None:
+        for t, code, a, b in self._ev[:int(self._ls[K.LS_EVENTS])].tolist():
+            self.events.append((t,) + _event_text(int(code), a, b))
 
-    def _log(self, t, out, tau_s, tau_m, drive, counts, ft, T_cmd, viol):
-        lg, d, ms, ss = self.logger, self.data, self.master_sim, self.slave_sim
-        lg.joint_state("/master/joint_state", t, MASTER_JOINT_NAMES, d.qpos[ms.motor_qpos],
-                       d.qvel[ms.motor_dof], tau_m)
-        lg.motors(t, drive.current, drive.voltage * drive.direction, counts)  # V signed by DIR
-        lg.pose("/master/pose", t, "master_base", out.T_B_6[:3, 3], _quat(out.T_B_6))
-        lg.wrench("/master/wrench_cmd", t, out.wrench_cmd[:3], out.wrench_cmd[3:])
-        lg.pose("/slave/pose_cmd", t, "slave_base", T_cmd[:3, 3], _quat(T_cmd))
-        T_ref = self.slave_ctrl.arm.forward(self.slave_ctrl.q_ref)
-        lg.pose("/slave/pose_ref", t, "slave_base", T_ref[:3, 3], _quat(T_ref))
-        T_act = ss.tool_pose()
-        lg.pose("/slave/pose", t, "slave_base", T_act[:3, 3], _quat(T_act))
-        lg.joint_state("/slave/joint_state", t, SLAVE_JOINT_NAMES, d.qpos[ss.qpos_adr],
-                       d.qvel[ss.dof_adr], tau_s)
-        lg.wrench("/slave/wrench", t, ft[:3], ft[3:])
-        lg.closure(t, viol)
-        for level, text in self.events:
-            lg.event(t, level, text)
-        self.events.clear()
+    def pop_events(self) -> list[tuple[float, str, str]]:
+        ev, self.events = self.events, []
+        return ev
+
+    @property
+    def stats(self) -> dict:
+        ls = self._ls
+        ct = np.concatenate(self.controller_time) if self.controller_time else np.zeros(0)
+        return dict(ticks=int(ls[K.LS_TICK]), violation_max=float(ls[K.LS_VIOLATION_MAX]),
+                    watchdog_trips=self.watchdog.trips,
+                    saturated_ticks=int(ls[K.LS_SATURATED_TICKS]),
+                    unreachable_ticks=int(ls[K.LS_UNREACHABLE_TICKS]),
+                    rejected_readings=int(ls[K.LS_REJECTED]),
+                    mujoco_warnings=int(ls[K.LS_MJ_WARNINGS]),
+                    speed_limited_events=int(ls[K.LS_SPEED_EVENTS]),
+                    controller_time=ct)
 
 
-def _cross(a, b):
-    """3-vector cross product without numpy's per-call overhead (~10 us for np.cross)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+_TIMING = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
 
 
-def tf_frames(loop: TeleopLoop) -> list:
-    """World -> both base frames -> stylus {6} and tool {6}, for Foxglove's 3D panel."""
-    ms, ss = loop.master_sim, loop.slave_sim
-    Tm, Ts = ms.T_world_base(), ss.T_world_base()
-    Tst, Tt = ms.stylus_pose(), ss.tool_pose()
-    return [("world", "master_base", Tm[:3, 3], _quat(Tm)),
-            ("world", "slave_base", Ts[:3, 3], _quat(Ts)),
-            ("master_base", "stylus", Tst[:3, 3], _quat(Tst)),
-            ("slave_base", "tool", Tt[:3, 3], _quat(Tt))]
+def _event_text(code: int, a: float, b: float) -> tuple[str, str]:
+    """(level, text) of a kernel event code (twin.teleop.kernel.EV_*)."""
+    if code == K.EV_FT_SATURATED:
+        return "warning", "slave: F/T sensor saturated"
+    if code in (K.EV_WATCHDOG_MISSED, K.EV_WATCHDOG_NONFINITE):
+        return trip_event(code == K.EV_WATCHDOG_MISSED)
+    if code == K.EV_WATCHDOG_REARMED:
+        return rearm_event(int(a))
+    if code == K.EV_UNREACHABLE:
+        return "warning", "slave: command unreachable, holding the last reachable pose"
+    if code == K.EV_REACHABLE:
+        return "info", "slave: command reachable again"
+    if code == K.EV_SPEED_LIMITED:
+        return "warning", f"slave: command speed-limited for {int(a)} set-points in a row"
+    if code == K.EV_RMS:
+        return "warning", "master: a motor's RMS current exceeds its continuous rating"
+    if code == K.EV_DRIVE_SATURATED:
+        return "warning", "master: drive saturated"
+    if code == K.EV_MUJOCO_WARNING:
+        name = _MJ_WARNINGS[int(a)] if 0 <= int(a) < len(_MJ_WARNINGS) else f"warning {int(a)}"
+        return "error", (f"simulator: MuJoCo {name} x{int(b)} this tick (unstable or "
+                         "non-finite state)")
+    if code == K.EV_ENCODER:
+        return "error", "master: encoder counts could not be read (angle not finite or "\
+                        "beyond the 24-bit counter); reading rejected"
+    return "error", f"loop: unknown event code {code}"
 
 
-_Q = np.zeros(4)
+def static_frames(loop: TeleopLoop) -> list:
+    """World -> both base frames (constant), for Foxglove's 3D panel."""
+    from twin.sim.master import site_pose
+
+    out = []
+    for child, site in (("master_base", loop.master_sim.site_base),
+                        ("slave_base", loop.slave_sim.site_base)):
+        T = site_pose(loop.data, site)
+        out.append(("world", child, T[:3, 3].copy(), _quat(T)))
+    return out
+
+
+#: Dynamic /tf frames and the row topics they come from.
+TF_FRAMES = (("master_base", "stylus", "/master/stylus"), ("slave_base", "tool", "/slave/pose"))
 
 
 def _quat(T):
-    """[x, y, z, w] of a rotation (MuJoCo's C routine: ~2 us against ~60 us validated)."""
-    mujoco.mju_mat2Quat(_Q, np.ascontiguousarray(T[:3, :3]).ravel())
-    return [_Q[1], _Q[2], _Q[3], _Q[0]]
+    """[x, y, z, w] of a rotation (MuJoCo's C routine)."""
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
+    return [q[1], q[2], q[3], q[0]]

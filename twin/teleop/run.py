@@ -1,5 +1,5 @@
-"""``twin run SCENARIO``: build the loop, run it headless, write ``DIR/SCENARIO.mcap`` and
-``DIR/SCENARIO.summary.json``."""
+"""``twin run SCENARIO``: build the loop, run it headless in blocks of ticks, write
+``DIR/SCENARIO.mcap`` and ``DIR/SCENARIO.summary.json``."""
 
 from __future__ import annotations
 
@@ -13,10 +13,7 @@ import numpy as np
 from twin import scenarios
 from twin.log import RunLogger
 
-from .loop import TeleopLoop, tf_frames
-
-#: Ticks between /tf messages (50 Hz at the 1 kHz loop).
-TF_EVERY = 20
+from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
 
 
 def _progress(done: float, total: float, start: float, stream) -> None:
@@ -28,7 +25,8 @@ def _progress(done: float, total: float, start: float, stream) -> None:
     stream.flush()
 
 
-def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None) -> dict:
+def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
+                 foxglove_rate: float = 100.0) -> dict:
     """Run scenario ``name`` with validated ``params``; returns the summary dict."""
     sc = scenarios.get(name)
     cfg, script, push = sc.build(params)
@@ -41,14 +39,16 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     loop = TeleopLoop(cfg, script, push)
     n = round(cfg.duration / cfg.control_dt)
     status = "completed"
-    with RunLogger(mcap_path, meta) as log:
-        loop.logger = log
+    with RunLogger(mcap_path, meta, static_frames=static_frames(loop), tf_frames=TF_FRAMES,
+                   foxglove_rate=foxglove_rate) as log:
         try:
-            for k in range(n):
-                loop.tick()
-                if k % TF_EVERY == 0:  # /tf at 50 Hz: enough for Foxglove's 3D view
-                    log.tf(loop.data.time, tf_frames(loop))
-                if progress and k % 200 == 0:
+            done = 0
+            while done < n:
+                k = min(BLOCK_TICKS, n - done)
+                rows = loop.step(k)
+                log.write_block(rows, loop.pop_events())
+                done += k
+                if progress and done % 200 < k:
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
         except KeyboardInterrupt:
             status = "interrupted"

@@ -1,0 +1,93 @@
+"""MuJoCo's C API for compiled kernels: function addresses and a ``ccall`` intrinsic.
+
+A numba kernel cannot call the Python bindings, but it can call MuJoCo's C functions
+directly: ``ccall(address, (arg, ...))`` emits a plain C call through a function pointer
+given at run time.  Because the address is an argument, not a constant baked into the
+machine code, kernels that use it stay in numba's on-disk cache across processes (whose
+library addresses differ).  The addresses come from the same ``libmujoco`` that the Python
+bindings loaded (``dlopen`` of the same file returns the same handle), so the C functions
+act on the bindings' ``MjModel``/``MjData`` (``_address``) and share their global state.
+
+Arguments: integers (pointers as ``uint64``, e.g. ``array.ctypes.data`` or ``data._address``)
+and floats (double); every C prototype used here returns void or a value that is ignored.
+On x86-64 (System V) an ``int`` parameter is read from the low 32 bits of its register, so
+passing every integer as 64 bits is exact for the values used (ids, flags).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+
+import mujoco
+from llvmlite import ir
+from numba import types
+from numba.core.extending import intrinsic
+
+__all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path"]
+
+#: ``clock_gettime`` clock id (Linux <time.h>).
+CLOCK_MONOTONIC = 1
+
+
+@intrinsic
+def ccall(typingctx, fnaddr, args):
+    """Call the C function at ``fnaddr`` (an integer) with the tuple ``args`` (ints, floats);
+    the return value, if any, is discarded."""
+    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
+        return None
+    argtys = tuple(args)
+    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        addr, tup = llargs
+        vals, lltys = [], []
+        for i, t in enumerate(argtys):
+            v = builder.extract_value(tup, i)
+            if isinstance(t, types.Float):
+                if t.bitwidth != 64:
+                    v = builder.fpext(v, ir.DoubleType())
+                lltys.append(ir.DoubleType())
+            else:
+                if t.bitwidth < 64:
+                    ext = builder.sext if t.signed else builder.zext
+                    v = ext(v, ir.IntType(64))
+                lltys.append(ir.IntType(64))
+            vals.append(v)
+        fnty = ir.FunctionType(ir.VoidType(), lltys)
+        builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
+        return context.get_dummy_value()
+
+    return types.void(fnaddr, args), codegen
+
+
+def library_path() -> str:
+    """The ``libmujoco`` shared library inside the installed ``mujoco`` package."""
+    here = os.path.dirname(mujoco.__file__)
+    found = sorted(glob.glob(os.path.join(here, "libmujoco.so*")))
+    if not found:
+        raise FileNotFoundError(f"libmujoco.so*: not found in {here} (the mujoco package)")
+    return found[-1]
+
+
+class _Addresses:
+    """Addresses (ints) of the C functions the kernels call, resolved once per process."""
+
+    NAMES = ("mj_step1", "mj_step2", "mj_kinematics", "mj_comPos", "mj_rne", "mj_jac",
+             "mj_objectVelocity", "mju_mat2Quat", "mju_quat2Vel")
+
+    def __init__(self):
+        lib = ctypes.CDLL(library_path())
+        for name in self.NAMES:
+            setattr(self, name, ctypes.cast(getattr(lib, name), ctypes.c_void_p).value)
+        libc = ctypes.CDLL(None)
+        self.clock_gettime = ctypes.cast(libc.clock_gettime, ctypes.c_void_p).value
+
+    def table(self):
+        """The addresses as a tuple in ``NAMES`` order, then ``clock_gettime``."""
+        return tuple(getattr(self, n) for n in self.NAMES) + (self.clock_gettime,)
+
+
+MJ = _Addresses()

@@ -1,0 +1,458 @@
+"""The compiled tick: sense -> control -> guard -> actuate -> record, between MuJoCo's
+``mj_step1`` and ``mj_step2``, for whole blocks of ticks without returning to Python.
+
+:func:`run_block` runs ``n`` ticks.  Each tick is five functions with one job each, passing
+one record of the tick (``tk``: readings, commands, flags) from one to the next:
+
+1. ``mj_step1`` brings positions, velocities and constraints up to date (time ``t``).
+2. :func:`sense`: what the real controllers read: master encoder counts, slave joint
+   encoder angles, the F/T sensor (from the previous step's constraint forces: one tick
+   old, as a sampled sensor is).
+3. :func:`control`: both controllers on those readings only (the master's pose estimate
+   and force rendering, the map, the slave's IK/select/speed limit/PD with gravity
+   feed-forward), timed on the wall clock.
+4. :func:`guard`: the watchdog; a missed or non-finite tick zeroes the master torques and
+   holds the slave (its torques of this tick, computed once, or zero if not finite).
+5. :func:`actuate`: master currents through the drive model, ``Kt * I`` into the motors,
+   slave torques, the operator's grip and any push, into ``ctrl``/``xfrc_applied``.
+6. :func:`record`: the tick's row (``twin.log.ticks.TELEOP_LAYOUT``), every value the state
+   of time ``t``; ``mj_step2`` integrates, then new MuJoCo warnings become events.
+
+Every equation is a kernel of its own module (twin.hardware, twin.controllers,
+twin.kinematics, twin.sim.operator, twin.sim.gravity); this module only sequences them.
+The argument groups (tuples of arrays) are built once by :class:`twin.teleop.loop.TeleopLoop`,
+which documents them; the integer and float slots of the loop state are named below.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from twin._jit import njit
+from twin.controllers.mapping import map_pose, map_wrench
+from twin.controllers.master import master_estimate, master_render
+from twin.controllers.slave import slave_set_target, slave_torques
+from twin.hardware._kernels import (
+    FT_LEFT,
+    drive_command,
+    encoder_decode,
+    encoder_read,
+    ft_read,
+    ft_tare_start,
+    motor_torque,
+    rms_update,
+)
+from twin.kinematics._crs_kernels import crs_forward
+from twin.log.ticks import TELEOP_LAYOUT as _L
+from twin.sim._mjc import ccall
+from twin.sim.gravity import master_gravity, slave_gravity
+from twin.sim.operator import operator_apply
+
+from .safety import watchdog_check
+
+# -- slots of the loop state ``ls`` (float64) ---------------------------------------------------
+(LS_TICK, LS_VIOLATION_MAX, LS_SATURATED_TICKS, LS_UNREACHABLE_TICKS, LS_REJECTED,
+ LS_MJ_WARNINGS, LS_SPEED_EVENTS, LS_TARED, LS_FT_SATURATED, LS_SATURATED, LS_SPEED_RUN,
+ LS_UNREACHABLE, LS_OVER_RMS, LS_NOISE_CURSOR, LS_EVENTS, LS_TIME) = range(16)
+LS_WARN0 = 16  # seven slots: the MuJoCo warning counters seen so far, one per mjtWarning
+LS_SIZE = LS_WARN0 + 8
+
+# -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
+(LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
+ LP_SCALE, LP_SPEED_EVENT, LP_TARE_SAMPLES, LP_REARM, LP_HAS_OPERATOR, LP_HAS_PUSH,
+ LP_GRAVITY_FF) = range(13)
+LP_SIZE = 13
+
+# -- event codes (column 1 of the event buffer; columns: t, code, a, b) -------------------------
+EV_FT_SATURATED = 1
+EV_WATCHDOG_MISSED = 2
+EV_WATCHDOG_NONFINITE = 3
+EV_WATCHDOG_REARMED = 4  # a: good ticks
+EV_UNREACHABLE = 5
+EV_REACHABLE = 6
+EV_SPEED_LIMITED = 7  # a: set-points in a row
+EV_RMS = 8
+EV_DRIVE_SATURATED = 9
+EV_MUJOCO_WARNING = 10  # a: mjtWarning index, b: new count
+EV_ENCODER = 11  # a: kernel status (out of range / not finite)
+
+# -- slots of the tick record ``tk`` (float64) ---------------------------------------------------
+TK_T = 0
+TK_COUNTS = 1  # 7, float64 (NaN when the encoders could not be read)
+TK_QS = 8  # 6 slave joint readings (rad)
+TK_FT = 14  # 6 F/T reading (NaN when the raw sample was not finite)
+TK_QM = 20  # 7 decoded master angles
+TK_WCMD = 27  # 6 rendered wrench
+TK_TAU = 33  # 7 master torques commanded
+TK_TAU_S = 40  # 6 slave torques
+TK_CURRENT = 46  # 7 drive currents delivered
+TK_VOLTAGE = 53  # 7 drive voltages signed by DIR
+TK_TAU_M = 60  # 7 motor torques applied
+TK_PRODUCED = 67
+TK_VALID = 68
+TK_OK = 69
+TK_CTRL_S = 70
+TK_VIOLATION = 71
+TK_SIZE = 72
+
+# columns of the row
+_C_MJ = _L.column("/master/joint_state", "position")
+_C_MOT = _L.column("/master/motors", "current")
+_C_MPOSE = _L.column("/master/pose", "pose.position")
+_C_WCMD = _L.column("/master/wrench_cmd", "force")
+_C_CMD = _L.column("/slave/pose_cmd", "pose.position")
+_C_REF = _L.column("/slave/pose_ref", "pose.position")
+_C_SPOSE = _L.column("/slave/pose", "pose.position")
+_C_SJ = _L.column("/slave/joint_state", "position")
+_C_FT = _L.column("/slave/wrench", "force")
+_C_VIOL = _L.column("/closure", "violation_max")
+_C_STYLUS = _L.column("/master/stylus", "pose.position")
+_C_TIMING = _L.column("/loop/timing", "controller_s")
+
+# MuJoCo function table (twin.sim._mjc.MJ.table() order)
+_F_STEP1, _F_STEP2, _F_KIN, _F_COMPOS, _F_RNE, _F_JAC, _F_OBJVEL, _F_MAT2QUAT, _F_QUAT2VEL, \
+    _F_CLOCK = range(10)
+
+
+@njit
+def _event(ev, ls, t, code, a, b):
+    k = int(ls[LS_EVENTS])
+    if k < ev.shape[0]:
+        ev[k, 0] = t
+        ev[k, 1] = code
+        ev[k, 2] = a
+        ev[k, 3] = b
+        ls[LS_EVENTS] = k + 1
+
+
+@njit
+def _clock(fn, ts):
+    ccall(fn[_F_CLOCK], (1, ts.ctypes.data))
+    return float(ts[0]) + float(ts[1]) * 1e-9
+
+
+@njit
+def _all_finite(x):
+    for v in x.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit
+def _pose_to_row(fn, row, col, R, p, scratch9, quat):
+    """Position and [x, y, z, w] of a rotation (MuJoCo's mju_mat2Quat) into the row."""
+    for i in range(3):
+        for j in range(3):
+            scratch9[3 * i + j] = R[i, j]
+    ccall(fn[_F_MAT2QUAT], (quat.ctypes.data, scratch9.ctypes.data))
+    row[col] = p[0]
+    row[col + 1] = p[1]
+    row[col + 2] = p[2]
+    row[col + 3] = quat[1]
+    row[col + 4] = quat[2]
+    row[col + 5] = quat[3]
+    row[col + 6] = quat[0]
+
+
+@njit
+def _in_frame(site_xpos, site_xmat, base, site, R, p):
+    """Pose of ``site`` in the frame of site ``base``: R = Rb^T Rs, p = Rb^T (ps - pb)."""
+    Rb = site_xmat[base].reshape((3, 3))
+    R[:, :] = np.dot(Rb.T, site_xmat[site].reshape((3, 3)))
+    d = np.empty(3)
+    for i in range(3):
+        d[i] = site_xpos[site, i] - site_xpos[base, i]
+    p[:] = np.dot(Rb.T, d)
+
+
+# -- the five steps ----------------------------------------------------------------------------
+@njit
+def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev):
+    """Encoder counts, slave joint readings and the F/T sample of time ``t`` into ``tk``."""
+    qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
+        warn, xpos, xmat, eq_data = mjb
+    enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
+    angles, counts = sc[0], sc[1]
+    m_qpos, s_qpos, ft_adr = idx[0], idx[3], idx[6]
+    tk[TK_T] = t
+    for i in range(7):
+        angles[i] = qpos[m_qpos[i]]
+    status = encoder_read(enc_p, enc_s, angles, counts)
+    for i in range(7):
+        tk[TK_COUNTS + i] = float(counts[i]) if status >= 0 else math.nan
+    if status < 0:
+        _event(ev, ls, t, EV_ENCODER, status, 0)
+    step = lp[LP_SLAVE_STEP]
+    for i in range(6):
+        tk[TK_QS + i] = np.floor(qpos[s_qpos[i]] / step + 0.5) * step
+    if ls[LS_TARED] == 0.0 and t >= lp[LP_TARE_AT]:
+        ft_tare_start(ft_s, lp[LP_TARE_SAMPLES])  # the slave at rest at its ready pose
+        ls[LS_TARED] = 1.0
+    raw, wrench, sat = sc[2], sc[3], sc[4]
+    for i in range(6):
+        raw[i] = sensordata[ft_adr[i]]
+    if _all_finite(raw):
+        cur = int(ls[LS_NOISE_CURSOR])
+        ls[LS_NOISE_CURSOR] = cur + 1
+        n_sat = ft_read(ft_p, ft_s, raw, t, noise[cur], wrench, sat)
+        for i in range(6):
+            tk[TK_FT + i] = wrench[i]
+        if n_sat > 0 and ls[LS_FT_SATURATED] == 0.0:
+            _event(ev, ls, t, EV_FT_SATURATED, 0, 0)
+        ls[LS_FT_SATURATED] = 1.0 if n_sat > 0 else 0.0
+    else:  # a faulty sample is passed on as NaN for the watchdog to catch
+        for i in range(6):
+            tk[TK_FT + i] = math.nan
+
+
+@njit
+def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd):
+    """Both controllers on this tick's readings; fills the commands of ``tk``, returns the
+    slave pose command ``T_cmd`` in ``sc[8]``."""
+    enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
+    (mgeom, mprm, mlimit, mlast, R_map, T_home, T_ready, R_6_ft, p_6_ft, sgeom, slim, swt,
+     sprm, sst, smp, sms, smg, smc) = ctl
+    q, T, w_B, tau_g, T_s, T_cmd, Q, qsel, w0, wcmd, tau, tau_s, qs, ft, tau_gs = sc[5:20]
+    t0 = _clock(fn, sc[20])
+    if encoder_decode(enc_p, tk[TK_COUNTS:TK_COUNTS + 7], q) < 0:
+        q[:] = math.nan  # counts that could not be read: an invalid reading
+    for i in range(6):
+        qs[i] = tk[TK_QS + i]
+        ft[i] = tk[TK_FT + i]
+    # the slave wrench at the tool point, rotated into {B}
+    sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
+    if sensing:
+        crs_forward(sgeom, qs, T_s)
+        R_s = np.ascontiguousarray(T_s[:3, :3])
+        R_ft = np.dot(R_s, R_6_ft)
+        f0 = np.dot(R_ft, np.ascontiguousarray(ft[:3]))
+        m_ft = np.dot(R_ft, np.ascontiguousarray(ft[3:]))
+        r = np.dot(R_s, p_6_ft)  # sensor origin relative to the tool point, in {0}
+        w0[0], w0[1], w0[2] = f0[0], f0[1], f0[2]
+        w0[3] = m_ft[0] + (r[1] * f0[2] - r[2] * f0[1])  # moment about the tool point
+        w0[4] = m_ft[1] + (r[2] * f0[0] - r[0] * f0[2])
+        w0[5] = m_ft[2] + (r[0] * f0[1] - r[1] * f0[0])
+        map_wrench(R_map, w0, w_B)
+    # master: pose estimate, counterbalance, rendering
+    residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
+    ok_render = False
+    if valid:
+        if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
+            master_gravity(fn, mgd, mgeom, q, tau_g)
+        ok_render, _ = master_render(mgeom, mprm, q, sensing, w_B, tau_g, mlimit, wcmd, tau)
+        valid = ok_render
+    if not valid:
+        for i in range(6):
+            wcmd[i] = 0.0
+        for i in range(7):
+            tau[i] = 0.0
+        ls[LS_REJECTED] += 1.0
+    # slave: a new set-point every command period unless held
+    map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
+    held = not valid or wd[0] != 0.0
+    if k_cmd and not held:
+        reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
+        if not reachable:
+            ls[LS_UNREACHABLE_TICKS] += 1.0
+            if ls[LS_UNREACHABLE] == 0.0:
+                _event(ev, ls, t, EV_UNREACHABLE, 0, 0)
+        elif ls[LS_UNREACHABLE] != 0.0:
+            _event(ev, ls, t, EV_REACHABLE, 0, 0)
+        ls[LS_UNREACHABLE] = 0.0 if reachable else 1.0
+        # A one-count step of the master's encoders can exceed a joint's speed limit for a
+        # single 1 ms set-point; report only a limit that lasts, in set-points (not ticks).
+        ls[LS_SPEED_RUN] = ls[LS_SPEED_RUN] + 1.0 if sst[26] != 0.0 else 0.0
+        if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
+            _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
+            ls[LS_SPEED_EVENTS] += 1.0
+    if lp[LP_GRAVITY_FF] != 0.0:
+        slave_gravity(fn, gsd, qs, tau_gs)
+    slave_torques(sprm, sst, smp, sms, smg, smc, qs, t, tau_gs, tau_s)
+    for i in range(7):
+        tk[TK_QM + i] = q[i]
+        tk[TK_TAU + i] = tau[i]
+    for i in range(6):
+        tk[TK_WCMD + i] = wcmd[i]
+        tk[TK_TAU_S + i] = tau_s[i]
+    tk[TK_VALID] = 1.0 if valid else 0.0
+    elapsed = _clock(fn, sc[20]) - t0
+    tk[TK_PRODUCED] = 1.0 if (lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]) else 0.0
+    return t0
+
+
+@njit
+def guard(t, lp, ls, wd, tk, ev):
+    """The watchdog on the tick's readings and commands; ``tk[TK_OK]``."""
+    finite = (_all_finite(tk[TK_COUNTS:TK_COUNTS + 7]) and _all_finite(tk[TK_FT:TK_FT + 6])
+              and _all_finite(tk[TK_TAU:TK_TAU + 7]) and _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]))
+    produced = tk[TK_PRODUCED] != 0.0
+    ok, code, good = watchdog_check(wd, lp[LP_REARM], produced, finite)
+    if code == 1:
+        _event(ev, ls, t, EV_WATCHDOG_MISSED if not produced else EV_WATCHDOG_NONFINITE, 0, 0)
+    elif code == 2:
+        _event(ev, ls, t, EV_WATCHDOG_REARMED, good, 0)
+    tk[TK_OK] = 1.0 if ok else 0.0
+    if not _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]):
+        for i in range(6):
+            tk[TK_TAU_S + i] = 0.0  # never a non-finite value to an actuator
+
+
+@njit
+def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0):
+    """Drive model, motors, slave torques, operator grip and push into MuJoCo's inputs."""
+    qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
+        warn, xpos, xmat, eq_data = mjb
+    enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
+    m_act, s_act, ints = idx[2], idx[5], idx[7]
+    desired, volt, code, dirs, cur, sat, tau_m, over = sc[21:29]
+    ok = tk[TK_OK] != 0.0
+    for i in range(7):
+        desired[i] = tk[TK_TAU + i] / kt[i] if ok else 0.0
+    n_sat = drive_command(drv_p, desired, volt, code, dirs, cur, sat)
+    tk[TK_CTRL_S] = _clock(fn, sc[20]) - t0
+    if ok:
+        motor_torque(kt, cur, tau_m)
+    else:
+        tau_m[:] = 0.0
+    for i in range(7):
+        tk[TK_CURRENT + i] = cur[i]
+        tk[TK_VOLTAGE + i] = volt[i] * dirs[i]
+        tk[TK_TAU_M + i] = tau_m[i]
+        ctrl[m_act[i]] = tau_m[i]
+    for i in range(6):
+        ctrl[s_act[i]] = tk[TK_TAU_S + i]
+    xfrc[:, :] = 0.0
+    if lp[LP_HAS_OPERATOR] != 0.0:
+        op_prm, op_T, op_twist, op_active, op_sc, op_wrench = op
+        operator_apply(fn, m_addr, d_addr, op_prm, ints, site_xpos, site_xmat, xipos, xfrc,
+                       body_mass, body_inertia, op_active[k] != 0.0, op_T[k], op_twist[k],
+                       op_sc, op_wrench)
+    if lp[LP_HAS_PUSH] != 0.0:
+        body, site = ints[4], ints[5]  # tool body, tool site
+        f = push[k]
+        for i in range(3):
+            xfrc[body, i] += f[i]
+        r0 = site_xpos[site, 0] - xipos[body, 0]
+        r1 = site_xpos[site, 1] - xipos[body, 1]
+        r2 = site_xpos[site, 2] - xipos[body, 2]
+        xfrc[body, 3] += r1 * f[2] - r2 * f[1]
+        xfrc[body, 4] += r2 * f[0] - r0 * f[2]
+        xfrc[body, 5] += r0 * f[1] - r1 * f[0]
+    # the continuous-rating watch and the drive's saturation
+    n_over = rms_update(rms_p, rms_ms, cur, lp[LP_DT], over)
+    if n_over > 0 and ls[LS_OVER_RMS] == 0.0:
+        _event(ev, ls, t, EV_RMS, 0, 0)
+    ls[LS_OVER_RMS] = 1.0 if n_over > 0 else 0.0
+    if n_sat > 0:
+        ls[LS_SATURATED_TICKS] += 1.0
+        if ls[LS_SATURATED] == 0.0:
+            _event(ev, ls, t, EV_DRIVE_SATURATED, 0, 0)
+    ls[LS_SATURATED] = 1.0 if n_sat > 0 else 0.0
+
+
+@njit
+def closure_violation(mjb, eq_ids, eq_body):
+    """Largest connect-constraint residual (m): |anchor on body1 - anchor on body2| in world
+    coordinates, the anchors in eq_data[0:3] and [3:6] (MuJoCo's connect definition)."""
+    qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
+        warn, xpos, xmat, eq_data = mjb
+    worst = 0.0
+    for e in range(eq_ids.size):
+        eq = eq_ids[e]
+        b1, b2 = eq_body[e, 0], eq_body[e, 1]
+        s = 0.0
+        for i in range(3):
+            a = (xpos[b1, i] + xmat[b1, 3 * i] * eq_data[eq, 0]
+                 + xmat[b1, 3 * i + 1] * eq_data[eq, 1] + xmat[b1, 3 * i + 2] * eq_data[eq, 2])
+            b = (xpos[b2, i] + xmat[b2, 3 * i] * eq_data[eq, 3]
+                 + xmat[b2, 3 * i + 1] * eq_data[eq, 4] + xmat[b2, 3 * i + 2] * eq_data[eq, 5])
+            s += (a - b) * (a - b)
+        v = math.sqrt(s)
+        if v > worst or v != v:
+            worst = v
+    return worst
+
+
+@njit
+def record(fn, lp, ls, mjb, idx, ctl, tk, sc, row):
+    """The tick's row: every logged value, all of time ``t``."""
+    qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
+        warn, xpos, xmat, eq_data = mjb
+    sgeom = ctl[9]
+    sst = ctl[13]
+    m_qpos, m_dof, s_qpos, s_dof, ints, eq_ids, eq_body = (idx[0], idx[1], idx[3], idx[4],
+                                                           idx[7], idx[8], idx[9])
+    R, p, s9, quat, T_ref = sc[29], sc[30], sc[31], sc[32], sc[33]
+    T, T_cmd = sc[6], sc[10]
+    row[0] = tk[TK_T]
+    c = _C_MJ
+    for i in range(7):
+        row[c + i] = qpos[m_qpos[i]]
+        row[c + 7 + i] = qvel[m_dof[i]]
+        row[c + 14 + i] = tk[TK_TAU_M + i]
+    c = _C_MOT
+    for i in range(7):
+        row[c + i] = tk[TK_CURRENT + i]
+        row[c + 7 + i] = tk[TK_VOLTAGE + i]
+        row[c + 14 + i] = tk[TK_COUNTS + i]
+    _pose_to_row(fn, row, _C_MPOSE, T[:3, :3], T[:3, 3], s9, quat)
+    for i in range(6):
+        row[_C_WCMD + i] = tk[TK_WCMD + i]
+    _pose_to_row(fn, row, _C_CMD, T_cmd[:3, :3], T_cmd[:3, 3], s9, quat)
+    crs_forward(sgeom, sst[6:12], T_ref)
+    _pose_to_row(fn, row, _C_REF, T_ref[:3, :3], T_ref[:3, 3], s9, quat)
+    _in_frame(site_xpos, site_xmat, ints[6], ints[5], R, p)  # slave base, tool
+    _pose_to_row(fn, row, _C_SPOSE, R, p, s9, quat)
+    c = _C_SJ
+    for i in range(6):
+        row[c + i] = qpos[s_qpos[i]]
+        row[c + 6 + i] = qvel[s_dof[i]]
+        row[c + 12 + i] = tk[TK_TAU_S + i]
+        row[_C_FT + i] = tk[TK_FT + i]
+    viol = closure_violation(mjb, eq_ids, eq_body)
+    row[_C_VIOL] = viol
+    if viol > ls[LS_VIOLATION_MAX] or viol != viol:
+        ls[LS_VIOLATION_MAX] = viol
+    _in_frame(site_xpos, site_xmat, ints[2], ints[3], R, p)  # master base, stylus
+    _pose_to_row(fn, row, _C_STYLUS, R, p, s9, quat)
+    row[_C_TIMING] = tk[TK_CTRL_S]
+
+
+@njit
+def _mujoco_warnings(t, ls, warn, ev):
+    """New MuJoCo warnings since the last tick, one event per kind (mjtWarning index)."""
+    for w in range(warn.size):
+        n = float(warn[w])
+        if n > ls[LS_WARN0 + w]:
+            _event(ev, ls, t, EV_MUJOCO_WARNING, w, n - ls[LS_WARN0 + w])
+            ls[LS_MJ_WARNINGS] += n - ls[LS_WARN0 + w]
+            ls[LS_WARN0 + w] = n
+
+
+@njit
+def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+              noise, tk, sc, rows, ev):
+    """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
+    ``ev`` (``ls[LS_EVENTS]`` of them).  Returns the number of ticks run."""
+    ls[LS_EVENTS] = 0.0
+    t = ls[LS_TIME]
+    warn = mjb[10]
+    every = int(lp[LP_COMMAND_EVERY])
+    for k in range(n):
+        ccall(fn[_F_STEP1], (m_addr, d_addr))
+        tick = int(ls[LS_TICK])
+        sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev)
+        t0 = control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
+                     wd)
+        guard(t, lp, ls, wd, tk, ev)
+        actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0)
+        record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+        ccall(fn[_F_STEP2], (m_addr, d_addr))
+        t = t + lp[LP_DT]  # what mj_step2 does to d.time
+        _mujoco_warnings(t, ls, warn, ev)
+        ls[LS_TICK] = tick + 1
+        ls[LS_TIME] = t
+    return n
