@@ -17,7 +17,16 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from twin.kinematics.crs_a465 import CrsA465
+from twin._jit import njit
+from twin.kinematics import _crs_kernels
+from twin.kinematics.crs_a465 import (
+    CrsA465,
+    crs_forward,
+    crs_inverse,
+    crs_jacobian,
+    crs_select,
+    crs_within_limits,
+)
 
 ROBOT = CrsA465()
 D1, A2, D4, D6 = ROBOT.d1, ROBOT.a2, ROBOT.d4, ROBOT.d6
@@ -471,6 +480,14 @@ def _bad_last_row():
     (lambda: ROBOT.select(np.zeros((8, 6)), np.zeros(5)), "q_prev"),
     (lambda: ROBOT.select(np.zeros((8, 6)), [np.nan] * 6), "q_prev"),
     (lambda: ROBOT.select(np.zeros((3, 8, 6)), np.zeros((2, 6))), "Q, q_prev"),
+    # The same errors from the one-call kernel path (float64 C arrays of the right shape).
+    (lambda: ROBOT.forward(np.array([0, 0, np.nan, 0, 0, 0.0])), "q"),
+    (lambda: ROBOT.jacobian(np.array([0, 0, 0, 0, 0, -np.inf])), "q"),
+    (lambda: ROBOT.select(np.zeros((8, 6)), np.full(6, np.nan)), "q_prev"),
+    (lambda: ROBOT.select(np.where(np.eye(8, 6), np.inf, 0.0), np.full(6, np.nan)), "Q"),
+    (lambda: ROBOT.select(np.full((2, 8, 6), -np.inf), np.zeros(6)), "Q"),
+    (lambda: ROBOT.inverse(np.stack([np.eye(4), _not_rotation()])), "T"),
+    (lambda: ROBOT.inverse(np.stack([np.eye(4), np.full((4, 4), np.nan)])), "T"),
 ])
 def test_bad_input_names_argument(call, name):
     with pytest.raises(ValueError) as info:
@@ -677,3 +694,161 @@ def test_kernels_reproduce_pre_kernel_reference():
     assert np.isnan(res["inverse"]).all(axis=(-2, -1)).sum() > 300
     assert (res["inverse"][..., 3] == 0.0).sum() > 300
     assert 500 < np.isnan(res["select"]).all(axis=-1).sum() < len(res["select"]) - 3000
+
+
+# ---------------------------------------------------------------------- kernels
+def test_kernel_arrays():
+    geom, limits, weights = ROBOT.kernel_geometry, ROBOT.kernel_limits, ROBOT.kernel_weights
+    np.testing.assert_array_equal(geom, [D1, A2, D4, D6])
+    np.testing.assert_array_equal(limits, ROBOT.joint_limits)
+    np.testing.assert_array_equal(weights, ROBOT.EFFORT_WEIGHTS)
+    for a in (geom, limits, weights):
+        assert a.dtype == np.float64 and a.flags.carray
+    geom[3] = 1.0  # a copy: editing it does not change the arm
+    np.testing.assert_allclose(ROBOT.forward(np.zeros(6))[:3, 3], [A2, 0, D1 - D4 - D6],
+                               atol=1e-12)
+    # (5.13)'s a2^2 and d4^2: the kernel multiplies, the code it replaced used **2.
+    assert A2 * A2 == A2**2 and D4 * D4 == D4**2
+
+
+@njit(cache=False)
+def _compiled_path(geom, limits, weights, path):
+    """A compiled caller (as the 1 kHz loop is): per sample FK, IK, selection from the
+    previous selection, the Jacobian and the limit test, all with preallocated arrays."""
+    n = path.shape[0]
+    T, Q, J = np.empty((4, 4)), np.empty((8, 6)), np.empty((6, 6))
+    sel, jac = np.empty((n, 6)), np.empty((n, 6, 6))
+    ok = np.empty(n, dtype=np.bool_)
+    prev = path[0].copy()
+    for i in range(n):
+        crs_forward(geom, path[i], T)
+        reach = crs_inverse(geom, T, Q)
+        found = crs_select(Q, prev, limits, weights, sel[i])
+        crs_jacobian(geom, sel[i], J)
+        jac[i] = J
+        ok[i] = reach and found and crs_within_limits(sel[i], limits)
+        prev[:] = sel[i]
+    return sel, jac, ok
+
+
+def test_kernels_called_from_compiled_code():
+    """The per-pose kernels inside another compiled function follow a path exactly (FK-IK
+    round trip through selection) and give the public API's bits."""
+    qa = np.deg2rad([-150, 30, 120, -170, 20, -170])
+    qb = np.deg2rad([160, 150, 195, 175, 100, 175])
+    path = smooth_path(qa, qb, 200)
+    sel, jac, ok = _compiled_path(ROBOT.kernel_geometry, ROBOT.kernel_limits,
+                                  ROBOT.kernel_weights, path)
+    assert ok.all() and np.abs(sel - path).max() < 1e-8
+    np.testing.assert_array_equal(sel, run_path(path))
+    np.testing.assert_array_equal(jac, ROBOT.jacobian(sel))
+
+
+def test_kernel_results_for_absent_solutions():
+    """crs_inverse returns False with NaN rows out of reach; crs_select returns False with a
+    NaN row when no candidate is within limits; both True otherwise."""
+    geom, Q, out = ROBOT.kernel_geometry, np.zeros((8, 6)), np.zeros(6)
+    far = np.eye(4)
+    far[:3, 3] = [2.0, 0.0, 0.5]
+    assert not crs_inverse(geom, far, Q) and np.isnan(Q).all()
+    assert not crs_select(Q, np.zeros(6), ROBOT.kernel_limits, ROBOT.kernel_weights, out)
+    assert np.isnan(out).all()
+    q = np.array([0.1, 1.2, 2.0, 0.3, 0.5, 0.0])
+    T = np.empty((4, 4))
+    crs_forward(geom, q, T)
+    assert crs_inverse(geom, T, Q) and not np.isnan(Q).any()
+    assert crs_select(Q, q, ROBOT.kernel_limits, ROBOT.kernel_weights, out)
+    np.testing.assert_allclose(out, q, atol=1e-12)
+    J = np.empty((6, 6))
+    crs_jacobian(geom, q, J)
+    np.testing.assert_array_equal(J, ROBOT.jacobian(q))
+    assert crs_within_limits(q, ROBOT.kernel_limits)
+    assert not crs_within_limits(np.r_[q[:1], -0.01, q[2:]], ROBOT.kernel_limits)
+
+
+def test_instance_geometry_and_limits_are_read_at_each_call():
+    """An instance that changes d6 or its joint limits gets kernels with the new arrays."""
+    arm = CrsA465()
+    q = np.array([0.3, 1.1, 1.9, -0.4, 0.7, 0.2])
+    T0 = arm.forward(q)
+    arm.d6 = D6 + 0.05  # a longer tool: the tool point moves 5 cm along the tool axis z6
+    T1 = arm.forward(q)
+    np.testing.assert_allclose(T1[:3, 3] - T0[:3, 3], 0.05 * T0[:3, 2], atol=1e-15)
+    np.testing.assert_array_equal(T1[:3, :3], T0[:3, :3])
+    Q = arm.inverse(T1)
+    assert np.abs(angdiff(Q, q)).max(axis=-1).min() < 1e-9  # the round trip with the new d6
+    assert np.abs(arm.jacobian(q)[:3, 0] - ROBOT.jacobian(q)[:3, 0]).max() > 1e-3
+    np.testing.assert_array_equal(ROBOT.forward(q), T0)  # other instances keep theirs
+    assert arm.within_limits(q)
+    arm.joint_limits = ROBOT.joint_limits.copy()
+    arm.joint_limits[0] = [0.5, 1.0]  # theta1 = 0.3 is now out of limits
+    assert not arm.within_limits(q) and np.isnan(arm.select(Q, q)).all()
+    assert ROBOT.within_limits(q)
+
+
+def test_inputs_are_converted_to_one_compiled_signature(monkeypatch):
+    """Lists, ints, float32, Fortran-order, strided and read-only inputs are converted
+    before they reach a kernel, so that every kernel CrsA465 calls sees one numba type
+    signature (numba compiles one machine-code version per signature)."""
+    import numba
+
+    from twin.kinematics import crs_a465
+
+    seen = {}
+
+    def recording(name, kernel):
+        def call(*args):
+            seen.setdefault(name, set()).add(tuple(numba.typeof(a) for a in args))
+            return kernel(*args)
+        return call
+
+    for name in dir(crs_a465):
+        if getattr(getattr(crs_a465, name), "__module__", None) == _crs_kernels.__name__:
+            monkeypatch.setattr(crs_a465, name, recording(name, getattr(crs_a465, name)))
+    q = random_q(6, 20)
+    T = ROBOT.forward(q)
+    Q = ROBOT.inverse(T)
+    variants = [q[0], list(q[0]), np.arange(6), q[0].astype(np.float32), q[:, 0],  # strided
+                ROBOT.ROBOT_ZERO_OFFSET, np.asfortranarray(q), q[::2]]
+    for v in variants:
+        ROBOT.forward(v), ROBOT.jacobian(v), ROBOT.within_limits(v)
+    for Ti in (T[0], T[0].tolist(), np.asfortranarray(T[0]), T[::2], np.asfortranarray(T)):
+        ROBOT.inverse(Ti)
+    for Qi, qi in ((Q[0], q[0]), (Q[0].tolist(), list(q[0])), (np.asfortranarray(Q[0]),
+                   q[0, ::-1]), (Q[::2], q[::2]), (Q[0], q)):
+        ROBOT.select(Qi, qi)
+    assert {"_forward_checked", "crs_forward", "crs_forward_batch", "_inverse_checked",
+            "crs_inverse", "_inverse_batch_checked", "_select_checked", "crs_select",
+            "crs_select_batch", "_within_limits_checked", "crs_within_limits_batch"} <= set(seen)
+    assert all(len(types) == 1 for types in seen.values()), seen
+
+
+def test_batch_transform_check_matches_as_transform():
+    """A batch is accepted or rejected as as_transform does, with its message (the worst
+    error over the whole batch), although the kernels check the transforms themselves."""
+    from twin.kinematics._validate import as_transform
+
+    rng = np.random.default_rng(21)
+    T = ROBOT.forward(random_q(400, 22)).reshape(40, 10, 4, 4)
+    for k, scale in enumerate(np.repeat([0.0, 4e-7, 6e-7, 1e-6, 1e-3], 8)):
+        i = rng.integers(0, 10)
+        T[k, i, :3, :3] += scale * rng.uniform(-1, 1, (3, 3))
+    T[::7, 3, :3, 0] *= -1.0  # det -1
+    T[::11, 5, 3, 3] += 1.1e-5  # last row
+    outcomes = set()
+    for Tk in T:
+        try:
+            as_transform("T", Tk)
+            expected = None
+        except ValueError as exc:
+            expected = str(exc)
+        try:
+            Q = ROBOT.inverse(Tk)
+            got = None
+        except ValueError as exc:
+            got = str(exc)
+        assert got == expected
+        if got is None:
+            np.testing.assert_array_equal(Q, [ROBOT.inverse(Ti) for Ti in Tk])
+        outcomes.add(expected is None)
+    assert outcomes == {True, False}
