@@ -15,6 +15,7 @@ from twin.controllers.slave import SigmoidSmoother, SlaveConfig, SlaveController
 from twin.hardware import EncoderBank
 from twin.kinematics import CrsA465, HapticMaster, exp_so3
 from twin.log import read_run
+from twin.log.ticks import TELEOP_LAYOUT
 from twin.teleop.loop import LoopConfig, Push, TeleopLoop
 from twin.teleop.run import run_scenario
 from twin.teleop.safety import Watchdog
@@ -199,12 +200,7 @@ def _hold_script(T):
 def test_nan_reading_trips_the_watchdog_and_never_reaches_an_actuator():
     cfg = LoopConfig(duration=0.3, master=MasterConfig(force_scale=0.5))
     loop = TeleopLoop(cfg, _hold_script(DEV.home_pose))
-    raw = loop.slave_sim.ft_reading
-
-    def broken():  # a sensor fault between 0.2 and 0.21 s
-        return np.full(6, np.nan) if 0.2 <= loop.data.time < 0.21 else raw()
-
-    loop.slave_sim.ft_reading = broken
+    loop.inject("ft_nan", 0.2, 0.21)  # a sensor fault between 0.2 and 0.21 s
     tripped_at = None
     for _ in range(300):
         loop.tick()
@@ -219,15 +215,7 @@ def test_nan_reading_trips_the_watchdog_and_never_reaches_an_actuator():
 def test_watchdog_zeroes_master_torques_when_a_command_is_not_finite():
     loop = TeleopLoop(LoopConfig(duration=0.3, master=MasterConfig(force_scale=0.5)),
                       _hold_script(DEV.home_pose))
-    step = loop.master_ctrl.step
-
-    def faulty(counts, w):
-        out = step(counts, w)
-        if 0.15 < loop.data.time < 0.16:
-            out.tau = np.full(7, np.nan)
-        return out
-
-    loop.master_ctrl.step = faulty
+    loop.inject("master_tau_nan", 0.1505, 0.16)
     saw_trip = False
     for _ in range(300):
         loop.tick()
@@ -242,14 +230,7 @@ def test_watchdog_zeroes_master_torques_when_a_command_is_not_finite():
 def test_controller_fault_is_a_missed_tick(tmp_path):
     loop = TeleopLoop(LoopConfig(duration=0.3, master=MasterConfig(force_scale=0.5)),
                       _hold_script(DEV.home_pose))
-    step = loop.master_ctrl.step
-
-    def crashing(counts, w):
-        if 0.1 <= loop.data.time < 0.102:
-            raise RuntimeError("simulated controller fault")
-        return step(counts, w)
-
-    loop.master_ctrl.step = crashing
+    loop.inject("missed_tick", 0.1, 0.102)  # e.g. a controller that raised
     for _ in range(300):
         loop.tick()
         assert np.all(np.isfinite(loop.data.ctrl))
@@ -260,14 +241,14 @@ def test_controller_fault_is_a_missed_tick(tmp_path):
 
 
 def test_a_run_that_raises_is_reported_as_error(tmp_path, monkeypatch):
-    real_tick = TeleopLoop.tick
+    real_step = TeleopLoop.step
 
-    def tick(self):
-        if self.tick_index == 50:
+    def step(self, n):
+        if self.tick_index >= 50:
             raise RuntimeError("boom")
-        real_tick(self)
+        return real_step(self, n)
 
-    monkeypatch.setattr(TeleopLoop, "tick", tick)
+    monkeypatch.setattr(TeleopLoop, "step", step)
     with pytest.raises(RuntimeError):
         run_scenario("idle", scenarios.parameters("idle", duration=0.2), tmp_path,
                      progress=False)
@@ -289,16 +270,26 @@ def test_free_motion_scenario_keeps_the_loops_closed_and_tracks(tmp_path):
     assert np.sqrt(np.mean(err[500:] ** 2)) < 3e-3  # after the first 0.5 s
 
 
-def test_same_seed_same_log_payloads(tmp_path):
-    p = scenarios.parameters("free-motion", duration=0.3)
-    a = run_scenario("free-motion", p, tmp_path / "a", progress=False)
-    b = run_scenario("free-motion", p, tmp_path / "b", progress=False)
+@pytest.mark.parametrize("name", sorted(scenarios.SCENARIOS))
+def test_same_seed_same_log_every_topic(tmp_path, name):
+    """Every scenario, every topic of the log: the same seed gives the same values bit for
+    bit, another seed other F/T noise."""
+    p = scenarios.parameters(name, duration=0.3)
+    a = run_scenario(name, p, tmp_path / "a", progress=False)
+    b = run_scenario(name, p, tmp_path / "b", progress=False)
     ra, rb = read_run(a["log"]), read_run(b["log"])
-    for topic in ("/master/motors", "/slave/wrench", "/slave/pose", "/master/pose"):
-        assert ra.messages(topic) == rb.messages(topic)
-    c = run_scenario("free-motion", scenarios.parameters("free-motion", duration=0.3, seed=1),
-                     tmp_path / "c", progress=False)
-    assert read_run(c["log"]).messages("/slave/wrench") != ra.messages("/slave/wrench")
+    for tl in TELEOP_LAYOUT.topics:
+        if tl.topic == "/loop/timing":  # wall-clock time, not a result
+            continue
+        sa, sb = ra.series(tl.topic), rb.series(tl.topic)
+        assert sa.keys() == sb.keys()
+        for key in sa:
+            np.testing.assert_array_equal(sa[key], sb[key], err_msg=f"{tl.topic} {key}")
+    assert ra.events() == rb.events()
+    c = run_scenario(name, scenarios.parameters(name, duration=0.3, seed=1), tmp_path / "c",
+                     progress=False)
+    fa = ra.series("/slave/wrench")["force"]
+    assert not np.array_equal(read_run(c["log"]).series("/slave/wrench")["force"], fa)
 
 
 def test_log_has_every_topic_and_the_scenario_metadata(tmp_path):
@@ -307,32 +298,33 @@ def test_log_has_every_topic_and_the_scenario_metadata(tmp_path):
     run = read_run(s["log"])
     for topic in ("/master/joint_state", "/master/motors", "/master/pose", "/master/wrench_cmd",
                   "/slave/pose_cmd", "/slave/pose_ref", "/slave/pose", "/slave/joint_state",
-                  "/slave/wrench", "/closure", "/tf"):
-        assert run.messages(topic), topic
+                  "/slave/wrench", "/closure"):
+        assert len(run.series(topic)["t"]) == 200, topic
+    assert len(run.tf_series("slave_base", "tool")["t"]) == 20
     meta = run.metadata["scenario"]
     assert meta["scenario"] == "idle" and meta["seed"] == 0 and "mujoco_version" in meta
     t = run.series("/master/pose")["t"]
     np.testing.assert_allclose(np.diff(t), 0.001, atol=1e-9)  # 1 kHz, simulated time
     tf = run.tf_series("master_base", "stylus")
-    np.testing.assert_allclose(np.diff(tf["t"]), 0.020, atol=1e-9)  # /tf at 50 Hz
+    np.testing.assert_allclose(np.diff(tf["t"]), 0.010, atol=1e-9)  # /tf at 100 Hz
     summary = json.loads((tmp_path / "idle.summary.json").read_text())
     assert summary["ticks"] == 200 and summary["status"] == "completed"
 
 
 def test_interrupted_run_leaves_a_readable_log(tmp_path, monkeypatch):
-    real_tick = TeleopLoop.tick
+    real_step = TeleopLoop.step
 
-    def tick(self):
-        if self.tick_index == 150:
+    def step(self, n):
+        if self.tick_index >= 150:
             raise KeyboardInterrupt
-        real_tick(self)
+        return real_step(self, n)
 
-    monkeypatch.setattr(TeleopLoop, "tick", tick)
+    monkeypatch.setattr(TeleopLoop, "step", step)
     with pytest.raises(KeyboardInterrupt):
         run_scenario("idle", scenarios.parameters("idle", duration=1.0), tmp_path,
                      progress=False)
     run = read_run(tmp_path / "idle.mcap")
-    assert len(run.messages("/master/pose")) == 150
+    assert len(run.series("/master/pose")["t"]) == 150
     assert run.metadata["run_end"]["status"] == "interrupted"
     summary = json.loads((tmp_path / "idle.summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["ticks"] == 150
@@ -356,23 +348,17 @@ def test_pushing_the_tool_is_felt_at_the_master():
     cfg = LoopConfig(duration=1.0, master=MasterConfig(force_scale=0.02))
     push = Push(force=lambda t: np.array([0.0, 0.0, -20.0]) if t > 0.4 else np.zeros(3))
     loop = TeleopLoop(cfg, _hold_script(DEV.home_pose), push)
-    seen = []
-    step = loop.master_ctrl.step
-
-    def spy(counts, w):
-        out = step(counts, w)
-        seen.append(out)
-        return out
-
-    loop.master_ctrl.step = spy
-    for _ in range(1000):
-        loop.tick()
-    out = seen[-1]
-    w = out.wrench_cmd
+    for _ in range(20):
+        rows = loop.run(50)
+    last = rows[-1]
+    c = TELEOP_LAYOUT.column("/master/wrench_cmd", "force")
+    w = last[c:c + 6]
     assert w[1] < 0 and abs(w[1] + 0.4) < 0.05 * 0.4  # 0.02 * 20 N down, within 5 %
     assert abs(w[0]) < 0.02 and abs(w[2]) < 0.02
+    c = TELEOP_LAYOUT.column("/master/motors", "counts")
+    q = loop.encoders.decode(last[c:c + 7].astype(np.int64))  # what the controller decoded
     applied = loop.data.ctrl[loop.master_sim.actuators]
-    np.testing.assert_allclose(DEV.jacobian(out.q).T @ applied, w, atol=2e-3 * 0.4 + 1e-4)
+    np.testing.assert_allclose(DEV.jacobian(q).T @ applied, w, atol=2e-3 * 0.4 + 1e-4)
 
 
 @pytest.mark.parametrize("args, msg", [

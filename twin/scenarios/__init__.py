@@ -5,20 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from twin.controllers.master import MasterConfig
-from twin.controllers.slave import SlaveConfig
-from twin.kinematics import HapticMaster
-
 from .params import Param, ParamError, load
-from .scripts import (
-    down_and_press,
-    free_motion_script,
-    hold_still,
-    hold_then_release,
-    push_profile,
-)
+
+# The builders import the controllers, kinematics and scripts when a scenario is built, so
+# that listing or validating scenarios (``twin run --list``) imports no numba, no simulator.
 
 
 @dataclass(frozen=True)
@@ -35,7 +25,11 @@ def _common():
 
 
 def _build_idle(p):
+    from twin.controllers.master import MasterConfig
+    from twin.kinematics import HapticMaster
     from twin.teleop.loop import LoopConfig
+
+    from .scripts import hold_then_release
 
     dev = HapticMaster()
     T = dev.home_pose.copy()
@@ -47,7 +41,11 @@ def _build_idle(p):
 
 
 def _build_free_motion(p):
+    from twin.controllers.master import MasterConfig
+    from twin.controllers.slave import SlaveConfig
     from twin.teleop.loop import LoopConfig
+
+    from .scripts import free_motion_script
 
     cfg = LoopConfig(duration=p["duration"], seed=p["seed"], position_scale=p["position_scale"],
                      command_period=p["command_period"],
@@ -58,8 +56,14 @@ def _build_free_motion(p):
 
 
 def _build_force_feedback(p):
+    import numpy as np
+
     from twin.controllers.mapping import R_MAP_DEFAULT
+    from twin.controllers.master import MasterConfig
+    from twin.kinematics import HapticMaster
     from twin.teleop.loop import LoopConfig, Push
+
+    from .scripts import hold_still, push_profile
 
     dev = HapticMaster()
     period = 2 * p["ramp"] + p["hold"] + p["rest"]
@@ -81,9 +85,12 @@ def _build_force_feedback(p):
 
 def _build_contact(p):
     from twin.controllers.mapping import Q_READY
-    from twin.kinematics import CrsA465
+    from twin.controllers.master import MasterConfig
+    from twin.kinematics import CrsA465, HapticMaster
     from twin.sim.scene import TableSpec
     from twin.teleop.loop import LoopConfig
+
+    from .scripts import down_and_press
 
     dev = HapticMaster()
     # The tool's tip ball touches with the tool point itself (models/crs_a465.md).

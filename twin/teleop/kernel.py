@@ -78,6 +78,20 @@ EV_DRIVE_SATURATED = 9
 EV_MUJOCO_WARNING = 10  # a: mjtWarning index, b: new count
 EV_ENCODER = 11  # a: kernel status (out of range / not finite)
 
+# -- injected faults: rows of ``flt`` are (kind, t_start, t_end), active for t_start <= t < t_end
+FAULT_FT_NAN = 1  # the F/T sensor's raw sample is NaN
+FAULT_MASTER_TAU_NAN = 2  # the master controller's torque command is NaN
+FAULT_MISSED_TICK = 3  # the controllers produce nothing in time (a missed deadline)
+
+
+@njit
+def _fault(flt, kind, t):
+    for r in range(flt.shape[0]):
+        if flt[r, 0] == kind and flt[r, 1] <= t < flt[r, 2]:
+            return True
+    return False
+
+
 # -- slots of the tick record ``tk`` (float64) ---------------------------------------------------
 TK_T = 0
 TK_COUNTS = 1  # 7, float64 (NaN when the encoders could not be read)
@@ -170,7 +184,7 @@ def _in_frame(site_xpos, site_xmat, base, site, R, p):
 
 # -- the five steps ----------------------------------------------------------------------------
 @njit
-def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev):
+def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     """Encoder counts, slave joint readings and the F/T sample of time ``t`` into ``tk``."""
     qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
         warn, xpos, xmat, eq_data = mjb
@@ -194,6 +208,8 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev):
     raw, wrench, sat = sc[2], sc[3], sc[4]
     for i in range(6):
         raw[i] = sensordata[ft_adr[i]]
+    if _fault(flt, FAULT_FT_NAN, t):
+        raw[:] = math.nan
     if _all_finite(raw):
         cur = int(ls[LS_NOISE_CURSOR])
         ls[LS_NOISE_CURSOR] = cur + 1
@@ -209,7 +225,7 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev):
 
 
 @njit
-def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd):
+def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
     """Both controllers on this tick's readings; fills the commands of ``tk``, returns the
     slave pose command ``T_cmd`` in ``sc[8]``."""
     enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
@@ -271,6 +287,8 @@ def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd):
     if lp[LP_GRAVITY_FF] != 0.0:
         slave_gravity(fn, gsd, qs, tau_gs)
     slave_torques(sprm, sst, smp, sms, smg, smc, qs, t, tau_gs, tau_s)
+    if _fault(flt, FAULT_MASTER_TAU_NAN, t):
+        tau[:] = math.nan
     for i in range(7):
         tk[TK_QM + i] = q[i]
         tk[TK_TAU + i] = tau[i]
@@ -279,7 +297,8 @@ def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd):
         tk[TK_TAU_S + i] = tau_s[i]
     tk[TK_VALID] = 1.0 if valid else 0.0
     elapsed = _clock(fn, sc[20]) - t0
-    tk[TK_PRODUCED] = 1.0 if (lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]) else 0.0
+    in_time = lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]
+    tk[TK_PRODUCED] = 1.0 if in_time and not _fault(flt, FAULT_MISSED_TICK, t) else 0.0
     return t0
 
 
@@ -434,7 +453,7 @@ def _mujoco_warnings(t, ls, warn, ev):
 
 @njit
 def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-              noise, tk, sc, rows, ev):
+              noise, tk, sc, rows, ev, flt):
     """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
     ``ev`` (``ls[LS_EVENTS]`` of them).  Returns the number of ticks run."""
     ls[LS_EVENTS] = 0.0
@@ -444,9 +463,9 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     for k in range(n):
         ccall(fn[_F_STEP1], (m_addr, d_addr))
         tick = int(ls[LS_TICK])
-        sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev)
+        sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
         t0 = control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
-                     wd)
+                     wd, flt)
         guard(t, lp, ls, wd, tk, ev)
         actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0)
         record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])

@@ -241,6 +241,26 @@ class TeleopLoop:
         self._op_sc = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
         self._op_wrench = self.operator.wrench_B if self.operator else np.zeros(6)
         self._op_prm = op_prm
+        self._faults = np.zeros((8, 3))
+
+    #: Faults :meth:`inject` knows, by name.
+    FAULTS = {"ft_nan": K.FAULT_FT_NAN, "master_tau_nan": K.FAULT_MASTER_TAU_NAN,
+              "missed_tick": K.FAULT_MISSED_TICK}
+
+    def inject(self, fault: str, t_start: float, t_end: float) -> None:
+        """Inject ``fault`` for ticks with t_start <= t < t_end (s): ``ft_nan`` (the F/T raw
+        sample is NaN), ``master_tau_nan`` (the master controller commands NaN torques),
+        ``missed_tick`` (the controllers miss their deadline).  The safety layer must catch
+        each (docs/teleop.md); at most 8 faults per run."""
+        if fault not in self.FAULTS:
+            raise ValueError(f"fault: {fault!r} is unknown; choose one of {sorted(self.FAULTS)}")
+        if not (math.isfinite(t_start) and math.isfinite(t_end) and t_start < t_end):
+            raise ValueError(f"t_start, t_end: need finite t_start < t_end, got {t_start}, "
+                             f"{t_end}")
+        free = np.nonzero(self._faults[:, 0] == 0)[0]
+        if not free.size:
+            raise ValueError(f"fault: at most {len(self._faults)} injected faults per run")
+        self._faults[free[0]] = (self.FAULTS[fault], t_start, t_end)
 
     # -- running --------------------------------------------------------------------------------
     @property
@@ -295,7 +315,7 @@ class TeleopLoop:
         K.run_block(n, self._fn, np.uint64(self.model._address), np.uint64(d._address),
                     self._lp, self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd,
                     self._mgd, op, push, self.watchdog.kernel_state, self._noise, self._tk,
-                    self._sc, self.rows, self._ev)
+                    self._sc, self.rows, self._ev, self._faults)
         self._events_to_text()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
