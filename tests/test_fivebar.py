@@ -1,5 +1,8 @@
 """Five-bar linkages of §3.4, §3.7, §3.10: round trips, Jacobians, modes, singularities, errata."""
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -324,3 +327,71 @@ def test_check_3129_3132_dh_chain_matches_closed_form():
     np.testing.assert_allclose(T[:3, :3], R, atol=1e-15)
     np.testing.assert_allclose(Tb0 @ dh(0, np.pi / 2, 0, t1) @ dh(l2, 0, 0, t2 + np.pi / 2)
                                @ [0, 0, 0, 1], np.append(o2, 1.0), atol=1e-15)
+
+
+# -- the kernels: parity with the pre-kernel code (tests/golden/record_master.py) ---------------
+@pytest.fixture(scope="module")
+def golden():
+    """(the recording script as a module, the recorded arrays)."""
+    path = Path(__file__).parent / "golden" / "record_master.py"
+    spec = importlib.util.spec_from_file_location("record_master", path)
+    rec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rec)
+    with np.load(rec.OUT) as z:
+        return rec, {k: z[k] for k in z.files}
+
+
+GOLDEN_LINKAGES = ("general", "general_am-1_wm-1+1", "modified", "asymmetric", "parallel",
+                   "small", "extended", "extended_wm-1")
+
+
+@pytest.mark.parametrize("name", GOLDEN_LINKAGES)
+def test_kernels_reproduce_the_pre_kernel_code(golden, name):
+    """forward, inverse, jacobian, inverse_jacobian, distal_frame and elbows equal the code of
+    commit 563e1c4 to the last bit, one pose and batched (closed, far and degenerate
+    inputs, every assembly/working mode); the SVD-based singularity distance (now a Jacobi
+    SVD in the kernel) to 1e-15."""
+    rec, ref = golden
+    fb, p = rec.linkages()[name], f"fb.{name}."
+    q, pts = rec.fivebar_inputs(ref, name)
+    single = rec.fivebar_single(fb, q, pts)
+    batch = rec.fivebar_batch(fb, q, pts)
+    assert set(ref[p + "batch_equals_single"]) == set(single) - {"inv"}
+    for key, v in single.items():
+        assert np.array_equal(rec.digest(v), ref[p + "digest." + key]), key
+        np.testing.assert_array_equal(v[:rec.SAMPLE], ref[p + "sample." + key])
+        np.testing.assert_array_equal(batch[key], v)  # the batch runs the one-pose kernel
+    old = rec.batch_from(single["inv"], ref, p + "batch.inv")  # the old batched inverse
+    np.testing.assert_array_equal(np.isnan(batch["inv"]), np.isnan(old))
+    np.testing.assert_allclose(batch["inv"], old, rtol=0, atol=1e-15)
+    d = fb.singularity_distance(q)
+    np.testing.assert_array_equal(np.isnan(d), np.isnan(ref[p + "distance"]))
+    np.testing.assert_allclose(d, ref[p + "distance"], rtol=0, atol=1e-15)
+    assert fb.singularity_distance(q[7]) == d[7]
+
+
+def test_kernel_hypot_is_pythons_math_hypot_bit_for_bit():
+    """CPython computes math.hypot itself (not the C library's, which differs in the last bit
+    for ~0.3 % of inputs); the inverse kinematics' kernel port must equal it."""
+    import math
+
+    from twin._jit import njit
+    from twin.kinematics import _master_kernels as K
+
+    @njit(cache=False)
+    def many(x, y, out):
+        for i in range(x.shape[0]):
+            out[i] = K._hypot(x[i], y[i])
+
+    rng = np.random.default_rng(15)
+    x = np.concatenate([rng.normal(size=20000), rng.normal(size=5000) * 1e-9,
+                        rng.normal(size=2000) * 1e300, rng.normal(size=2000) * 1e-310,
+                        [0.0, -0.0, 3.0, np.inf, -np.inf, np.nan, 1e-320, 5e-324]])
+    y = np.concatenate([rng.normal(size=20000) * rng.uniform(0, 2, 20000),
+                        rng.normal(size=5000), rng.normal(size=2000) * 1e299,
+                        rng.normal(size=2000) * 1e-311,
+                        [0.0, 0.0, 4.0, np.nan, 1.0, np.inf, 2e-320, 0.0]])
+    out = np.empty_like(x)
+    many(x, y, out)
+    ref = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)])
+    np.testing.assert_array_equal(out, ref)

@@ -38,3 +38,18 @@ def test_block_inverse_fails_where_a11_is_singular():
 def test_block_inverse_bad_input(A, split, match):
     with pytest.raises(ValueError, match=match):
         block_inverse(A, split)
+
+
+def test_kernel_cholesky_solve_equals_the_block_inverse():
+    """The joint torques' kernel (Cholesky of J^T J) and A.1's block inverse agree."""
+    from twin.kinematics import min_norm_torques
+
+    dev = HapticMaster()
+    rng = np.random.default_rng(1)
+    q = dev.home + rng.normal(scale=0.05, size=(200, 7))
+    J = dev.jacobian(q)
+    w = rng.normal(size=(200, 6))
+    A = np.swapaxes(J, -1, -2) @ J
+    ref = np.einsum("nij,nj->ni", J, np.einsum("nij,nj->ni", block_inverse(A, 3), w))
+    np.testing.assert_allclose(min_norm_torques(J, w), ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(dev.joint_torques(q, w), min_norm_torques(J, w))

@@ -1,5 +1,9 @@
 """The 6-DOF master (Chapter 3, §3.11; §6.2 force patterns): geometry, statics, closure."""
 
+import importlib.util
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,6 +16,7 @@ from twin.kinematics import (
     exp_so3,
     home_reach_criterion,
     log_so3,
+    min_norm_torques,
     pose_error,
 )
 
@@ -351,3 +356,227 @@ def test_erratum_358_offset_along_x6_leaves_the_stylus_line(dev):
     np.testing.assert_allclose(o6_ours, (top + bottom) / 2, atol=1e-14)
     d = np.cross(o6_printed - bottom, top - bottom)  # distance from the stylus line
     assert np.linalg.norm(d) / np.linalg.norm(top - bottom) > 0.05
+
+
+# -- the kernels: geometry, composition in compiled code, the minimum-norm solver ---------------
+def test_kernel_geometry_layout_and_read_only_lengths(dev):
+    K = HapticMaster.kernels
+    g = dev.kernel_geometry
+    assert g.dtype == np.float64 and g.shape == (K.GEOMETRY_SIZE,) and g.flags.c_contiguous
+    np.testing.assert_array_equal(g[[K.L1, K.L2, K.L3, K.L4, K.L5]],
+                                  [0.024, 0.170, 0.230, 0.230, 0.170])  # Table 4.2
+    assert g[K.KIND] == K.GENERAL and g[K.ASSEMBLY] == 1 and g[K.WM_A] == g[K.WM_B] == 1
+    assert g[K.L6] == dev.l6 == 0.080 and g[K.L7] == dev.l7 == 0.080
+    assert HapticMaster(1).kernel_geometry[K.KIND] == K.MODIFIED
+    g2 = HapticMaster(2).kernel_geometry
+    assert g2[K.KIND] == K.EXTENDED and g2[K.L4] == g2[K.L2] and g2[K.L1] == 0.0
+    g[K.L7] = 1.0  # a copy: the instance keeps its geometry
+    assert dev.kernel_geometry[K.L7] == 0.080
+    with pytest.raises(AttributeError):
+        dev.l7 = 0.1  # the geometry is fixed at construction (the kernels' array)
+
+
+def test_kernels_compose_inside_compiled_code(dev):
+    """The 1 kHz loop calls the per-pose kernels from its own compiled tick."""
+    from twin._jit import njit
+
+    K = HapticMaster.kernels
+
+    @njit(cache=False)  # a local function cannot be cached
+    def tick(geom, q, w, T, J, tau):
+        r = K.master_forward(geom, q, T)
+        K.master_jacobian(geom, q, J)
+        K.master_joint_torques(geom, q, w, tau)
+        return r
+
+    g = dev.kernel_geometry
+    q = dev.inverse(dev.random_poses(1, np.random.default_rng(13))[0]) + 1e-3
+    w = np.array([1.0, -2.0, 0.5, 0.1, 0.05, -0.2])
+    T, J, tau = np.empty((4, 4)), np.empty((7, 6)), np.empty(7)
+    r = tick(g, q, w, T, J, tau)
+    T_ref, r_ref = dev.forward(q, return_residual=True)
+    assert r == r_ref and np.array_equal(T, T_ref)
+    assert np.array_equal(J, dev.jacobian(q)) and np.array_equal(tau, dev.joint_torques(q, w))
+
+
+def test_min_norm_torques_is_the_least_squares_minimum_norm_solution():
+    rng = np.random.default_rng(14)
+    J = rng.normal(size=(40, 7, 6))
+    w = rng.normal(size=(40, 6))
+    tau = min_norm_torques(J, w)
+    ref = np.stack([np.linalg.lstsq(Ji.T, wi, rcond=None)[0] for Ji, wi in zip(J, w, strict=True)])
+    np.testing.assert_allclose(tau, ref, atol=1e-12)
+    np.testing.assert_array_equal(min_norm_torques(J[3], w[3]), tau[3])  # one pose, same code
+    J[5, 2, 1] = np.nan  # NaN rows where J is not finite ...
+    J[6, :, 2] = 0.0  # ... or J^T J singular (a zero column)
+    tau = min_norm_torques(J, w)
+    assert np.all(np.isnan(tau[5])) and np.all(np.isnan(tau[6]))
+    assert np.all(np.isfinite(np.delete(tau, [5, 6], axis=0)))
+    assert min_norm_torques(J[:4], w[0]).shape == (4, 7)  # one wrench for many poses
+
+
+def test_inverse_accepts_exactly_what_the_validator_accepts(dev):
+    """The kernels' fast input check only short-cuts poses well inside the validator's
+    tolerances; every other pose goes through _validate.as_transform, so what inverse
+    accepts (one pose or a batch) is unchanged, and so is the result."""
+    from twin.kinematics._validate import as_transform
+
+    T0 = dev.home_pose.copy()
+    cases = []
+    for e in (0.1e-6, 0.2e-6, 0.45e-6, 0.6e-6, 2e-6):  # R00 = 1 + e: |R^T R - I| = 2e + e^2
+        T = T0.copy()
+        T[0, 0] += e
+        cases.append(T)
+    for k, v in ((2, 5e-10), (2, 2e-9), (3, 1 + 5e-6), (3, 1 + 2e-5)):  # allclose's last row
+        T = T0.copy()
+        T[3, k] = v
+        cases.append(T)
+    cases += [np.asfortranarray(T0), T0.astype(np.float32), T0.astype(int), T0.tolist()]
+    for T in cases:
+        try:
+            Tv = as_transform("T", T)
+        except ValueError as exc:
+            with pytest.raises(ValueError, match=re.escape(str(exc))):
+                dev.inverse(T)
+            with pytest.raises(ValueError):
+                dev.inverse(np.stack([T0, np.asarray(T, dtype=float)]))
+            continue
+        q = dev.inverse(T)
+        np.testing.assert_array_equal(q, dev.inverse(np.ascontiguousarray(Tv, dtype=float)))
+        np.testing.assert_array_equal(dev.inverse(np.stack([T0, Tv.astype(float)]))[1], q)
+    assert np.all(np.isfinite(dev.inverse(cases[1])))  # 0.4e-6 off: accepted, exact path
+
+
+# -- parity with the pre-kernel implementation (tests/golden/record_master.py) ------------------
+@pytest.fixture(scope="module")
+def golden():
+    """(the recording script as a module, the recorded arrays)."""
+    path = Path(__file__).parent / "golden" / "record_master.py"
+    spec = importlib.util.spec_from_file_location("record_master", path)
+    rec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rec)
+    with np.load(rec.OUT) as z:
+        return rec, {k: z[k] for k in z.files}
+
+
+def _digests(rec, a, slices):
+    return np.concatenate([rec.digest(a[s]) for s in slices.values()])
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_one_pose_path_reproduces_the_pre_kernel_code_bit_for_bit(golden, config):
+    """forward (+ residual), jacobian, tips, closure_residual, wrist_angles and inverse of one
+    pose equal the float code of commit 563e1c4 to the last bit (NaN where it was NaN), over
+    closed, encoder-quantised, far, near-singular and degenerate inputs."""
+    rec, ref = golden
+    dev, p = HapticMaster(config), f"c{config}."
+    q, w = rec.master_inputs(ref, config)
+    sl = rec.set_slices(ref, p, rec.MASTER_SETS)
+    single = rec.master_single(dev, q, w)
+    for key in rec.MASTER_SINGLE:
+        bad = np.flatnonzero(_digests(rec, single[key], sl) != ref[p + "digest." + key])
+        assert bad.size == 0, f"{key}: digest blocks {bad.tolist()} differ"
+        sample = np.concatenate([single[key][s][:rec.SAMPLE] for s in sl.values()])
+        np.testing.assert_array_equal(sample, ref[p + "sample." + key])
+    T = rec.inverse_inputs(ref, config)
+    qi = np.stack([dev.inverse(Ti) for Ti in T])
+    np.testing.assert_array_equal(qi[:rec.SAMPLE], ref[p + "sample.inverse"])
+    assert np.array_equal(rec.digest(qi), ref[p + "digest.inverse"])
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_batched_path_reproduces_the_pre_kernel_code(golden, config):
+    """Batches run the one-pose kernels: bit for bit the old batched results where those
+    equalled the old one-pose ones, within 1e-15 where numpy's vectorised functions made
+    them differ (inverse)."""
+    rec, ref = golden
+    dev, p = HapticMaster(config), f"c{config}."
+    q, w = rec.master_inputs(ref, config)
+    sl = rec.set_slices(ref, p, rec.MASTER_SETS)
+    batch = rec.master_batch(dev, q, w)
+    assert set(ref[p + "batch_equals_single"]) == set(rec.MASTER_SINGLE)
+    for key in rec.MASTER_SINGLE:
+        bad = np.flatnonzero(_digests(rec, batch[key], sl) != ref[p + "digest." + key])
+        assert bad.size == 0, f"{key}: digest blocks {bad.tolist()} differ"
+    T = rec.inverse_inputs(ref, config)
+    qi = np.stack([dev.inverse(Ti) for Ti in T])
+    qb = dev.inverse(T)
+    np.testing.assert_array_equal(qb, qi)  # the batch runs the one-pose kernel
+    old = rec.batch_from(qi, ref, p + "batch.inverse")  # qi is the old one-pose result
+    np.testing.assert_array_equal(np.isnan(qb), np.isnan(old))
+    np.testing.assert_allclose(qb, old, rtol=0, atol=1e-15)
+    # any leading dims: the same results, shaped
+    q6 = q[:6].reshape(2, 3, 7)
+    top, bottom = dev.tips(q6)
+    assert top.shape == bottom.shape == (2, 3, 3)
+    np.testing.assert_array_equal(np.stack([top, bottom], -2).reshape(6, 2, 3), batch["tips"][:6])
+    T6, r6 = dev.forward(q6, return_residual=True)
+    np.testing.assert_array_equal(T6.reshape(6, 4, 4), batch["T"][:6])
+    np.testing.assert_array_equal(r6.reshape(6), batch["res"][:6])
+    np.testing.assert_array_equal(dev.jacobian(q6).reshape(6, 7, 6), batch["J"][:6])
+    np.testing.assert_array_equal(dev.inverse(T[:6].reshape(3, 2, 4, 4)).reshape(6, 7), qb[:6])
+
+
+def _jtj_cond(J):
+    return np.array([np.linalg.cond(Ji.T @ Ji) if np.all(np.isfinite(Ji)) else np.inf
+                     for Ji in J])
+
+
+def _check_torques(tau, old, cond, label):
+    """tau against the recorded torques: the same NaN pattern and 1e-12 relative (normwise)
+    wherever J^T J is well conditioned (cond <= 1e3, every closed and encoder reading here);
+    beyond, two backward-stable solvers differ by up to ~eps cond(J^T J), the bound checked.
+    Where cond >= 1/eps J^T J is singular to working precision and either answer (NaN or
+    not) is right."""
+    tau, old = tau.reshape(-1, 7), old.reshape(-1, 7)
+    decided = cond < 1e16
+    nan_new, nan_old = np.isnan(tau).any(-1), np.isnan(old).any(-1)
+    np.testing.assert_array_equal(nan_new[decided], nan_old[decided], err_msg=label)
+    both = ~nan_new & ~nan_old & decided
+    rel = np.abs(tau - old).max(-1)[both] / np.abs(old).max(-1)[both]
+    good = cond[both] <= 1e3
+    assert good.any() and rel[good].max() <= 1e-12, label
+    assert np.all(rel <= np.finfo(float).eps * cond[both]), label
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_joint_torques_match_the_pre_kernel_lapack_results(golden, config):
+    """The solver changed from LAPACK (dposv for one pose, LU for batches) to the kernel's
+    Cholesky: checked against both recordings (see ``_check_torques``)."""
+    rec, ref = golden
+    dev, p = HapticMaster(config), f"c{config}."
+    q, w = rec.master_inputs(ref, config)
+    cond = _jtj_cond(dev.jacobian(q))
+    single = np.stack([dev.joint_torques(qi, wi) for qi, wi in zip(q, w, strict=True)])
+    _check_torques(single, ref[p + "single.tau"], cond, "one pose (LAPACK dposv)")
+    batch = dev.joint_torques(q, w)
+    np.testing.assert_array_equal(batch, single)  # one source: the batch runs the same kernel
+    old_batch = rec.batch_from(ref[p + "single.tau"], ref, p + "batch.tau")
+    # The old batch solved by LU, switching every member to an SVD with a cond < 1e12 cut
+    # when one was exactly singular: its NaNs depend on the batch.  Compare where it and
+    # dposv agreed on NaN-ness.
+    same = np.isnan(old_batch).any(-1) == np.isnan(ref[p + "single.tau"]).any(-1)
+    _check_torques(batch[same], old_batch[same], cond[same], "batch (numpy LU)")
+    sel = ref[p + "many.index"]
+    for key, W in (("eye", np.eye(6)), ("random", ref[p + "many.W_k"] * rec.W_UNIT)):
+        many = np.stack([dev.joint_torques(qi, W) for qi in q[sel]])
+        assert many.shape == (len(sel), 6, 7)
+        np.testing.assert_array_equal(many, np.stack([[dev.joint_torques(qi, wk) for wk in W]
+                                                      for qi in q[sel]]))
+        _check_torques(many, ref[p + "many." + key], np.repeat(cond[sel], 6), key)
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_singularity_distances_match_the_pre_kernel_svd(golden, config):
+    """numpy's LAPACK SVD became a one-sided Jacobi SVD in the kernel: the reciprocal
+    condition numbers agree to 1e-15, with the same NaN pattern."""
+    rec, ref = golden
+    dev, p = HapticMaster(config), f"c{config}."
+    q, _ = rec.master_inputs(ref, config)
+    d = rec.master_distances(dev, q)
+    old = ref[p + "distances"]
+    np.testing.assert_array_equal(np.isnan(d), np.isnan(old))
+    np.testing.assert_allclose(d, old, rtol=0, atol=1e-15)
+    for k in range(0, len(q), 97):  # one pose: the same kernel
+        assert dev.singularity_distance(q[k]) == d[k, 2]
+        assert dev.fivebar_distance(q[k]) == d[k, 0] and dev.wrist_distance(q[k]) == d[k, 1]

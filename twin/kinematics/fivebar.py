@@ -18,59 +18,111 @@ Jacobian naming follows the thesis: ``jacobian(q)`` maps end-point velocity to m
 one side of the singularities: ``jacobian`` blows up at serial (type-1) singularities and at
 rho -> 0, ``inverse_jacobian`` at parallel (type-2) ones.
 
-The private ``_pf``/``_pi``/``_rates``/``_distal*`` methods take a namespace ``m`` and
-components (see ``_xp``), so the master reuses them on floats or arrays.
+The equations are the numba kernels of ``twin.kinematics._master_kernels`` (one source for
+one pose, for batches and for the compiled control loop); the classes validate the input,
+hold the geometry array the kernels take (``kernel_geometry``) and shape the results.
+Methods accept one motor vector (3,) or any batch (..., 3).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import _xp
+from . import _master_kernels as _k
 from ._validate import as_batch, choice
 
 _MODES = (1, -1)
+_F64 = np.dtype(np.float64)
+
+
+# -- calling the kernels (shared with master.py) ----------------------------------------------
+def _is_one(value, n: int) -> bool:
+    """True for the fast path: an aligned, writeable, C-contiguous float64 array (n,), the
+    one array type the kernels are compiled for (its finiteness is checked by the kernel)."""
+    return (type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,)
+            and value.flags.carray)
+
+
+def _c(arr: np.ndarray) -> np.ndarray:
+    """``arr`` as an aligned, writeable, C-contiguous float64 array (a copy only if needed),
+    so that the kernels see one array type and are compiled once."""
+    if arr.dtype is _F64 and arr.flags.carray:
+        return arr
+    return np.array(arr, dtype=np.float64, order="C")
+
+
+def _flat(arr: np.ndarray, trailing: tuple[int, ...]) -> tuple[tuple[int, ...], np.ndarray]:
+    """(leading shape, C-contiguous (N, *trailing) array) of a validated batch."""
+    lead = arr.shape[:arr.ndim - len(trailing)]
+    return lead, _c(arr.reshape((-1,) + trailing))
+
+
+def _map(single, batch, geom, q, n: int, out_tail: tuple[int, ...]) -> np.ndarray:
+    """Run a per-pose kernel ``single(geom, q, out)`` on one validated input (n,) or its
+    batched twin on a batch (..., n); returns out (..., *out_tail)."""
+    if q.ndim == 1:
+        out = np.empty(out_tail)
+        single(geom, _c(q), out)
+        return out
+    lead, flat = _flat(q, (n,))
+    out = np.empty((flat.shape[0],) + out_tail)
+    batch(geom, flat, out)
+    return out.reshape(lead + out_tail)
 
 
 class _FiveBarBase:
     """Shared 3-D wrapping (waist, validation, Jacobian assembly) of the planar linkages."""
 
     kind = "base"
-    l1 = l2 = l3 = l4 = l5 = 0.0
+    _geom: np.ndarray
 
-    # -- planar part, implemented by subclasses (m: namespace, arguments: components) --------
+    # geometry is read-only: the kernels' array is built once, at construction
+    l1 = property(lambda self: self._lengths[0], doc="half the shoulder spacing (m)")
+    l2 = property(lambda self: self._lengths[1], doc="proximal link on q3 (m)")
+    l3 = property(lambda self: self._lengths[2], doc="distal link on q3's arm (m)")
+    l4 = property(lambda self: self._lengths[3], doc="distal link on q2's arm (m)")
+    l5 = property(lambda self: self._lengths[4], doc="proximal link on q2 (m)")
+    assembly_mode = property(lambda self: self._assembly_mode)
+    working_mode = property(lambda self: self._working_mode)
+
+    def _set_geometry(self, code: float, lengths, assembly: float, wm_a: float, wm_b: float):
+        self._lengths = tuple(float(v) for v in lengths)
+        g = np.full(_k.GEOMETRY_SIZE, np.nan)
+        g[_k.KIND] = code
+        g[_k.L1:_k.L5 + 1] = self._lengths
+        g[_k.ASSEMBLY], g[_k.WM_A], g[_k.WM_B] = assembly, wm_a, wm_b
+        self._geom = g
+
+    @property
+    def kernel_geometry(self) -> np.ndarray:
+        """The geometry array of the kernels (a copy; layout in ``_master_kernels``)."""
+        return self._geom.copy()
+
     def _pf(self, m, q2, q3):
-        """Plane coordinates (x, rho) of O3; NaN where the loop cannot close."""
-        raise NotImplementedError
+        """Plane coordinates (x, rho) of O3 for shoulder angles q2, q3 (floats or arrays);
+        NaN where the loop cannot close.
 
-    def _pi(self, m, x, rho):
-        """Shoulder angles (q2, q3) placing O3 at (x, rho); NaN where unreachable."""
-        raise NotImplementedError
-
-    def _rates(self, m, q2, q3, x, rho):
-        """(Jp, Jpi) as 2x2 nested tuples: [q2dot, q3dot] = Jp [xdot, rhodot], Jpi its inverse."""
-        raise NotImplementedError
-
-    def _distal_angle(self, m, q2, q3, x, rho):
-        """In-plane angle alpha3 of link l3 (theta2 + theta3 of (3.132))."""
-        raise NotImplementedError
-
-    def _distal_grad(self, m, q2, q3, x, rho, Jp):
-        """d alpha3 / d(x, rho) at fixed waist."""
-        raise NotImplementedError
+        Kept for ``twin.design.workspace.planar_crossing``, which passes a namespace ``m``
+        from the old component-wise code; ``m`` is ignored.
+        """
+        q2a, q3a = np.broadcast_arrays(np.asarray(q2, dtype=np.float64),
+                                       np.asarray(q3, dtype=np.float64))
+        out = np.empty(q2a.shape + (2,))
+        _k.fivebar_plane_batch(self._geom, _c(q2a.reshape(-1)), _c(q3a.reshape(-1)),
+                               out.reshape(-1, 2))
+        if out.ndim == 1:
+            return float(out[0]), float(out[1])
+        return out[..., 0], out[..., 1]
 
     # -- public 3-D API -----------------------------------------------------------------------
-    @_xp.quiet(1)
     def forward(self, q) -> np.ndarray:
         """End point O3 in {b} (..., 3) (m) from motor angles ``q`` (..., 3) (rad).
 
         NaN where the two distal links cannot meet (elbows farther apart than l3 + l4).
         """
-        m, (q1, q2, q3) = _xp.split(as_batch("q", q, (3,)))
-        x, rho = self._pf(m, q2, q3)
-        return m.vec((x, rho * m.cos(q1), rho * m.sin(q1)))
+        q = as_batch("q", q, (3,))
+        return _map(_k.fivebar_forward, _k.fivebar_forward_batch, self._geom, q, 3, (3,))
 
-    @_xp.quiet(1)
     def inverse(self, p) -> np.ndarray:
         """Motor angles (..., 3) placing O3 at ``p`` (..., 3) in {b}; NaN where unreachable.
 
@@ -78,66 +130,46 @@ class _FiveBarBase:
         ``q1 = atan2(z, y)``.  (3.145)'s ``tan^-1(z/y) sgn(O3.k)`` folds every point with
         z < 0 onto z > 0 and divides by zero at the home posture (y = 0).
         """
-        m, (x, y, z) = _xp.split(as_batch("p", p, (3,)))
-        q2, q3 = self._pi(m, x, m.hypot(y, z))
-        q = m.vec((m.atan2(z, y), q2, q3))
-        return np.where(np.isnan(q).any(axis=-1, keepdims=True), np.nan, q)
+        p = as_batch("p", p, (3,))
+        return _map(_k.fivebar_inverse, _k.fivebar_inverse_batch, self._geom, p, 3, (3,))
 
-    def _rows(self, m, q1, q2, q3):
-        """Rows of ``jacobian`` and columns of ``inverse_jacobian`` as component tuples."""
-        x, rho = self._pf(m, q2, q3)
-        Jp, Jpi = self._rates(m, q2, q3, x, rho)
-        c1, s1 = m.cos(q1), m.sin(q1)
-        rows = ((0.0, m.div(-s1, rho), m.div(c1, rho)),
-                (Jp[0][0], Jp[0][1] * c1, Jp[0][1] * s1),
-                (Jp[1][0], Jp[1][1] * c1, Jp[1][1] * s1))
-        cols = ((0.0, -rho * s1, rho * c1),
-                (Jpi[0][0], Jpi[1][0] * c1, Jpi[1][0] * s1),
-                (Jpi[0][1], Jpi[1][1] * c1, Jpi[1][1] * s1))
-        return x, rho, Jp, rows, cols
-
-    @_xp.quiet(1)
     def jacobian(self, q) -> np.ndarray:
         """``qdot = J pdot``: (..., 3, 3), rows q1, q2, q3, columns the {b} axes (rad/m).
 
         Row q1 is ``n / rho`` (the waist sees only the velocity normal to the plane); rows
-        q2, q3 come from the planar loop constraints (see ``_rates``).
+        q2, q3 come from the planar loop constraints.
         """
-        m, qc = _xp.split(as_batch("q", q, (3,)))
-        return m.mat(self._rows(m, *qc)[3])
+        q = as_batch("q", q, (3,))
+        return _map(_k.fivebar_jacobian, _k.fivebar_jacobian_batch, self._geom, q, 3, (3, 3))
 
-    @_xp.quiet(1)
     def inverse_jacobian(self, q) -> np.ndarray:
         """``pdot = J^-1 qdot`` (3.146): (..., 3, 3), column k is dO3/dq_k in {b} (m/rad)."""
-        m, qc = _xp.split(as_batch("q", q, (3,)))
-        cols = self._rows(m, *qc)[4]
-        return m.mat(tuple(zip(*cols, strict=True)))
+        q = as_batch("q", q, (3,))
+        return _map(_k.fivebar_inverse_jacobian, _k.fivebar_inverse_jacobian_batch,
+                    self._geom, q, 3, (3, 3))
 
-    @_xp.quiet(1)
     def distal_frame(self, q) -> np.ndarray:
         """Rotation of frame {3} in {b} (..., 3, 3): x3 along l3, z3 the plane normal (3.132)."""
-        m, (q1, q2, q3) = _xp.split(as_batch("q", q, (3,)))
-        x, rho = self._pf(m, q2, q3)
-        a = self._distal_angle(m, q2, q3, x, rho)
-        ca, sa, c1, s1 = m.cos(a), m.sin(a), m.cos(q1), m.sin(q1)
-        return m.mat(((ca, -sa, 0.0), (sa * c1, ca * c1, -s1), (sa * s1, ca * s1, c1)))
+        q = as_batch("q", q, (3,))
+        return _map(_k.fivebar_distal_frame, _k.fivebar_distal_frame_batch, self._geom, q, 3,
+                    (3, 3))
 
-    @_xp.quiet(-1)  # always array arithmetic inside
     def singularity_distance(self, q) -> np.ndarray:
         """Reciprocal condition number of ``inverse_jacobian`` (..., ) in [0, 1].
 
         Its columns all have units m/rad, so the ratio is dimensionally sound.  It falls to 0
         at every singularity: serial (a proximal and its distal link aligned), parallel (the
         two distal links aligned, where J^-1 blows up) and the waist axis (rho = 0); it is
-        also 0 where the loop cannot close.
+        also 0 where the loop cannot close.  The singular values come from a one-sided
+        Jacobi SVD of the 3x3 matrix (within ~1e-16 of LAPACK's).
         """
-        Ji = self.inverse_jacobian(q)
-        out = np.zeros(Ji.shape[:-2])
-        ok = np.all(np.isfinite(Ji), axis=(-2, -1))
-        if np.any(ok):
-            s = np.linalg.svd(Ji[ok], compute_uv=False)
-            out[ok] = s[..., -1] / s[..., 0]
-        return out
+        q = as_batch("q", q, (3,))
+        if q.ndim == 1:
+            return np.asarray(_k.fivebar_singularity_distance(self._geom, _c(q)))
+        lead, flat = _flat(q, (3,))
+        out = np.empty(flat.shape[0])
+        _k.fivebar_singularity_distance_batch(self._geom, flat, out)
+        return out.reshape(lead)
 
 
 class FiveBar(_FiveBarBase):
@@ -152,6 +184,9 @@ class FiveBar(_FiveBarBase):
             -1 the mirror solution.
         working_mode: (sigma_a, sigma_b) for the arms at -l1 and +l1; +1 is "elbow out"
             (each elbow away from the symmetry line), the branch of (3.143)-(3.144).
+
+    With l1 = 0 (``FiveBar.modified``) the kernels' type code is "modified"; the equations
+    are the general ones, exact at l1 = 0.
     """
 
     kind = "general"
@@ -161,13 +196,14 @@ class FiveBar(_FiveBarBase):
         if not np.all(np.isfinite(lengths)) or lengths[0] < 0 or np.any(lengths[1:] <= 0):
             raise ValueError(f"lengths: need finite l1 >= 0 and l2..l5 > 0 (m), got "
                              f"{lengths.tolist()}")
-        self.l1, self.l2, self.l3, self.l4, self.l5 = (float(v) for v in lengths)
-        self.assembly_mode = choice("assembly_mode", assembly_mode, _MODES)
+        self._assembly_mode = choice("assembly_mode", assembly_mode, _MODES)
         if len(tuple(working_mode)) != 2:
             raise ValueError(f"working_mode: expected a pair of +-1, got {working_mode!r}")
         for k, s in enumerate(working_mode):
             choice(f"working_mode[{k}]", s, _MODES)
-        self.working_mode = tuple(working_mode)
+        self._working_mode = tuple(working_mode)
+        code = _k.MODIFIED if lengths[0] == 0.0 else _k.GENERAL
+        self._set_geometry(code, lengths, assembly_mode, *self._working_mode)
 
     @classmethod
     def modified(cls, l2, l3, l4, l5, **kw) -> FiveBar:
@@ -178,65 +214,17 @@ class FiveBar(_FiveBarBase):
         return (f"FiveBar(l1={self.l1}, l2={self.l2}, l3={self.l3}, l4={self.l4}, l5={self.l5}, "
                 f"assembly_mode={self.assembly_mode}, working_mode={self.working_mode})")
 
-    @_xp.quiet(1)
     def elbows(self, q):
         """Elbows O2 (end of l2) and O4 (end of l5) in {b}, each (..., 3)."""
-        m, (q1, q2, q3) = _xp.split(as_batch("q", q, (3,)))
-        c1, s1 = m.cos(q1), m.sin(q1)
-        r2, r4 = self.l2 * m.sin(q3), self.l5 * m.sin(q2)
-        return (m.vec((self.l1 + self.l2 * m.cos(q3), r2 * c1, r2 * s1)),
-                m.vec((-self.l1 + self.l5 * m.cos(q2), r4 * c1, r4 * s1)))
-
-    def _pf(self, m, q2, q3):
-        # Circle-circle intersection |O3-O4| = l4, |O3-O2| = l3 (replaces (3.133)-(3.137)).
-        o2x, o2y = self.l1 + self.l2 * m.cos(q3), self.l2 * m.sin(q3)
-        o4x, o4y = -self.l1 + self.l5 * m.cos(q2), self.l5 * m.sin(q2)
-        ex, ey = o2x - o4x, o2y - o4y
-        d2 = ex * ex + ey * ey
-        a = m.div(self.l4 * self.l4 - self.l3 * self.l3 + d2, 2.0 * m.sqrt(d2))
-        h = self.assembly_mode * m.sqrt(self.l4 * self.l4 - a * a)
-        d = m.sqrt(d2)
-        # (ex, ey)/d is the unit vector O4 -> O2; its left normal is (-ey, ex)/d.
-        return o4x + m.div(a * ex - h * ey, d), o4y + m.div(a * ey + h * ex, d)
-
-    def _pi(self, m, x, rho):
-        sa, sb = self.working_mode
-        # Arm at -l1 (q2): (3.139), (3.141), (3.143) with atan2/acos, not tan^-1 (erratum E5).
-        dxa = x + self.l1
-        da2 = dxa * dxa + rho * rho
-        beta = m.acos(m.div(self.l5 * self.l5 + da2 - self.l4 * self.l4,
-                            2.0 * self.l5 * m.sqrt(da2)))
-        # Arm at +l1 (q3): (3.140), (3.142), (3.144).
-        dxb = x - self.l1
-        db2 = dxb * dxb + rho * rho
-        gamma = m.acos(m.div(self.l2 * self.l2 + db2 - self.l3 * self.l3,
-                             2.0 * self.l2 * m.sqrt(db2)))
-        return m.atan2(rho, dxa) + sa * beta, m.atan2(rho, dxb) - sb * gamma
-
-    def _rates(self, m, q2, q3, x, rho):
-        # Differentiate |O3-O2|^2 = l3^2 and |O3-O4|^2 = l4^2 (replaces (3.150)-(3.163)):
-        #   d3 . (v - O2dot) = 0 with O2dot = q3dot l2 e_perp(q3); likewise d4 with l5, q2.
-        c2, s2, c3, s3 = m.cos(q2), m.sin(q2), m.cos(q3), m.sin(q3)
-        d3x, d3y = x - (self.l1 + self.l2 * c3), rho - self.l2 * s3
-        d4x, d4y = x - (-self.l1 + self.l5 * c2), rho - self.l5 * s2
-        b3 = self.l2 * (d3y * c3 - d3x * s3)  # 0 at a serial singularity of arm l2-l3
-        b2 = self.l5 * (d4y * c2 - d4x * s2)  # ... of arm l5-l4
-        det = d4x * d3y - d4y * d3x  # 0 at a parallel singularity (distal links aligned)
-        Jp = ((m.div(d4x, b2), m.div(d4y, b2)), (m.div(d3x, b3), m.div(d3y, b3)))
-        Jpi = ((m.div(d3y * b2, det), m.div(-d4y * b3, det)),
-               (m.div(-d3x * b2, det), m.div(d4x * b3, det)))
-        return Jp, Jpi
-
-    def _distal_angle(self, m, q2, q3, x, rho):
-        return m.atan2(rho - self.l2 * m.sin(q3), x - (self.l1 + self.l2 * m.cos(q3)))
-
-    def _distal_grad(self, m, q2, q3, x, rho, Jp):
-        # alpha3dot = (d3 x (v - O2dot)) / l3^2 with O2dot = (Jp[1] . v) l2 e_perp(q3).
-        c3, s3 = m.cos(q3), m.sin(q3)
-        d3x, d3y = x - (self.l1 + self.l2 * c3), rho - self.l2 * s3
-        k = self.l2 * (d3x * c3 + d3y * s3)
-        ll = self.l3 * self.l3
-        return (-d3y - k * Jp[1][0]) / ll, (d3x - k * Jp[1][1]) / ll
+        q = as_batch("q", q, (3,))
+        if q.ndim == 1:
+            o2, o4 = np.empty(3), np.empty(3)
+            _k.fivebar_elbows(self._geom, _c(q), o2, o4)
+            return o2, o4
+        lead, flat = _flat(q, (3,))
+        o2, o4 = np.empty((flat.shape[0], 3)), np.empty((flat.shape[0], 3))
+        _k.fivebar_elbows_batch(self._geom, flat, o2, o4)
+        return o2.reshape(lead + (3,)), o4.reshape(lead + (3,))
 
 
 class ExtendedFiveBar(_FiveBarBase):
@@ -261,39 +249,11 @@ class ExtendedFiveBar(_FiveBarBase):
         if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
             raise ValueError(f"lengths: l2, l3, l5 must be positive finite lengths (m), got "
                              f"{lengths.tolist()}")
-        self.l2, self.l3, self.l5 = (float(v) for v in lengths)
-        self.l1, self.l4 = 0.0, self.l2
-        self.working_mode = choice("working_mode", working_mode, _MODES)
-        self.assembly_mode = 1
+        self._working_mode = choice("working_mode", working_mode, _MODES)
+        self._assembly_mode = 1
+        l2, l3, l5 = lengths
+        self._set_geometry(_k.EXTENDED, (0.0, l2, l3, l2, l5), 1.0, working_mode, 1.0)
 
     def __repr__(self):
         return (f"ExtendedFiveBar(l2={self.l2}, l3={self.l3}, l5={self.l5}, "
                 f"working_mode={self.working_mode})")
-
-    def _pf(self, m, q2, q3):
-        return (self.l2 * m.cos(q3) + self.l3 * m.cos(q2),
-                self.l2 * m.sin(q3) + self.l3 * m.sin(q2))
-
-    def _pi(self, m, x, rho):
-        # Two-link inverse of l2, l3 (replaces (3.96)-(3.108), whose q2/q3 roles are swapped
-        # with respect to theta2 = q3 of §3.7.1; erratum E7).
-        cpsi = (x * x + rho * rho - self.l2 * self.l2 - self.l3 * self.l3) / (
-            2.0 * self.l2 * self.l3)
-        psi = self.working_mode * m.acos(cpsi)
-        q3 = m.atan2(rho, x) - m.atan2(self.l3 * m.sin(psi), self.l2 + self.l3 * m.cos(psi))
-        return q3 + psi, q3
-
-    def _rates(self, m, q2, q3, x, rho):
-        # v = l3 e_perp(q2) q2dot + l2 e_perp(q3) q3dot.
-        ax, ay = -self.l3 * m.sin(q2), self.l3 * m.cos(q2)
-        bx, by = -self.l2 * m.sin(q3), self.l2 * m.cos(q3)
-        det = ax * by - ay * bx  # l2 l3 sin(q3 - q2)
-        Jpi = ((ax, bx), (ay, by))
-        Jp = ((m.div(by, det), m.div(-bx, det)), (m.div(-ay, det), m.div(ax, det)))
-        return Jp, Jpi
-
-    def _distal_angle(self, m, q2, q3, x, rho):
-        return q2 + 0.0 * q3
-
-    def _distal_grad(self, m, q2, q3, x, rho, Jp):
-        return Jp[0][0], Jp[0][1]

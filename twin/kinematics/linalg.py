@@ -1,10 +1,12 @@
 """Appendix A.1's block ("Strassen") inversion, kept to show it is exact, not needed.
 
 A.1 claims a 6x6 inverse "can not be done with standard numerical methods" and inverts
-J^T J by 3x3 blocks.  The claim is wrong (LAPACK's LU or Cholesky does it in microseconds, as
-``master.min_norm_torques`` uses); the block formula itself is the Schur-complement inverse
-and is correct whenever the leading block A11 is invertible.  ``tests/test_linalg.py`` shows
-it equals ``numpy.linalg.inv``.
+J^T J by 3x3 blocks.  The claim is wrong: a Cholesky factorisation solves it in well under a
+microsecond (the master's joint torques and ``master.min_norm_torques`` use one, written out
+in the numba kernel ``_master_kernels.min_norm_solve``; LAPACK's LU or Cholesky would do as
+well).  The block formula itself is the Schur-complement inverse and is correct whenever the
+leading block A11 is invertible.  ``tests/test_linalg.py`` shows it equals
+``numpy.linalg.inv``.
 """
 
 from __future__ import annotations
