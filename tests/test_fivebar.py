@@ -395,3 +395,19 @@ def test_kernel_hypot_is_pythons_math_hypot_bit_for_bit():
     many(x, y, out)
     ref = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)])
     np.testing.assert_array_equal(out, ref)
+
+
+@pytest.mark.parametrize("name", list(linkages()))
+def test_plane_coordinates_are_the_end_point_in_the_linkage_plane(name):
+    """O3 = x i + rho u(q1): the plane coordinates rebuild forward's point at any waist."""
+    fb = linkages()[name]
+    q = fb.inverse(sample_points(fb, 200, np.random.default_rng(16)))
+    q = q[np.all(np.isfinite(q), -1)]
+    x, rho = fb.plane_coordinates(q)
+    p = np.stack([x, rho * np.cos(q[:, 0]), rho * np.sin(q[:, 0])], -1)
+    np.testing.assert_array_equal(p, fb.forward(q))
+    assert fb.plane_coordinates(q[0]) == (x[0], rho[0])
+    n = 2 * (len(q) // 2)  # the design study's old private call, kept working, any shape
+    x2, rho2 = fb._pf(None, q[:n, 1].reshape(2, -1), q[:n, 2].reshape(2, -1))
+    np.testing.assert_array_equal(x2.ravel(), x[:n])
+    np.testing.assert_array_equal(rho2.ravel(), rho[:n])

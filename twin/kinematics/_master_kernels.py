@@ -61,11 +61,29 @@ Per-pose kernels (arrays float64, C-contiguous; outputs preallocated and written
   with scratch A (n + 1, n); returns False (tau NaN) where J is not finite or J^T J is not
   positive definite.
 
-Batched kernels (``*_batch``) take the same geometry and arrays with a leading pose axis N
-(``q`` (N, 7) or (N, 3), outputs (N, ...)) and call the per-pose kernels in a loop; e.g.
-``master_forward_batch(geom, Q, T, residual)``.  The ``api_*`` kernels are the per-pose
-kernels with the input checks of the public API folded in (they return a status instead of
-computing on a non-finite input), for the Python wrappers only.
+Batched kernels take the same geometry and arrays with a leading pose axis N and call the
+per-pose kernels in a loop (one source of the maths; a batch equals the one-pose calls bit
+for bit):
+
+* ``master_forward_batch(geom, Q, T, residual)``: Q (N, 7), T (N, 4, 4), residual (N,);
+* ``master_tips_batch(geom, Q, top, bottom, residual)``: top, bottom (N, 3);
+* ``master_jacobian_batch(geom, Q, J)``: J (N, 7, 6);
+* ``master_joint_torques_batch(geom, Q, W, tau)``: one wrench per pose, W (N, 6), tau (N, 7);
+* ``master_inverse_batch(geom, T, Q)``; ``master_wrist_angles_batch(geom, Q, out)`` (N, 3);
+* ``master_fivebar_distance_batch``, ``master_wrist_distance_batch``,
+  ``master_singularity_distance_batch`` ``(geom, Q, out)``: out (N,);
+* ``fivebar_{forward, inverse, jacobian, inverse_jacobian, distal_frame,
+  singularity_distance}_batch(geom, X, out)`` and ``fivebar_elbows_batch(geom, Q, O2, O4)``;
+  ``fivebar_plane_batch(geom, q2, q3, out)``: plane coordinates out (N, 2) = [x, rho];
+* ``min_norm_solve_batch(J, W, tau)``: J (N, m, n), W (N, n), tau (N, m).
+
+The ``api_*`` kernels are per-pose kernels with the public API's input checks folded in
+(they return a status instead of computing on a non-finite input or a pose the validator
+must see), for the Python wrappers only.
+
+Callers compiled in other files embed these kernels in their own numba cache, and numba
+does not notice when this file changes (its cache invalidation is per file): clear their
+``__pycache__`` after editing the kernels.
 """
 
 from __future__ import annotations

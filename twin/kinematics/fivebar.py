@@ -98,12 +98,22 @@ class _FiveBarBase:
         """The geometry array of the kernels (a copy; layout in ``_master_kernels``)."""
         return self._geom.copy()
 
-    def _pf(self, m, q2, q3):
-        """Plane coordinates (x, rho) of O3 for shoulder angles q2, q3 (floats or arrays);
-        NaN where the loop cannot close.
+    def plane_coordinates(self, q):
+        """Plane coordinates ``(x, rho)`` of O3, each (...,) (m), from motor angles ``q``
+        (..., 3) (the waist angle does not enter); NaN where the loop cannot close."""
+        q = as_batch("q", q, (3,))
+        lead, flat = _flat(q, (3,))
+        out = np.empty((flat.shape[0], 2))
+        _k.fivebar_plane_batch(self._geom, _c(flat[:, 1]), _c(flat[:, 2]), out)
+        if q.ndim == 1:
+            return float(out[0, 0]), float(out[0, 1])
+        return out[:, 0].reshape(lead), out[:, 1].reshape(lead)
 
-        Kept for ``twin.design.workspace.planar_crossing``, which passes a namespace ``m``
-        from the old component-wise code; ``m`` is ignored.
+    def _pf(self, m, q2, q3):
+        """``plane_coordinates`` of shoulder angles q2, q3 (floats or arrays).
+
+        Kept for ``twin.design.workspace.planar_crossing``, which still passes the namespace
+        ``m`` of the old component-wise code (ignored here); use ``plane_coordinates``.
         """
         q2a, q3a = np.broadcast_arrays(np.asarray(q2, dtype=np.float64),
                                        np.asarray(q3, dtype=np.float64))
