@@ -97,8 +97,19 @@ def main(argv=None):
     ok_fraction = float(ok.mean())
 
     s_q_arm, s_T_arm = list(q_arm[:n1]), list(T_arm[:n1])
+    s_Q_arm, s_qp_arm = list(Q_arm[:n1]), list(q_prev[:n1])
     s_q_dev, s_T_dev, s_w = list(q_dev[:n1]), list(T_dev[:n1]), list(wrench[:n1])
     m = len(q_dev)
+    # MuJoCo's own forward kinematics of the arm's model, one pose per call, for scale
+    from twin.sim.models import load_model, model_path
+
+    crs_model = load_model(model_path("crs_a465"))
+    crs_data = mujoco.MjData(crs_model)
+
+    def mj_kin():
+        for q in s_q_arm:
+            crs_data.qpos[:6] = q
+            mujoco.mj_kinematics(crs_model, crs_data)
 
     def tick_loop():
         for q, w in zip(s_q_dev, s_w, strict=True):
@@ -113,6 +124,8 @@ def main(argv=None):
         ("crs.inverse (all 8)", n, n, lambda: arm.inverse(T_arm)),
         ("crs.jacobian", 1, n1, loop(arm.jacobian, s_q_arm)),
         ("crs.jacobian", n, n, lambda: arm.jacobian(q_arm)),
+        ("crs.select", 1, n1, lambda: [arm.select(Q, qp) for Q, qp in zip(
+            s_Q_arm, s_qp_arm, strict=True)]),
         ("crs.select", n, n, lambda: arm.select(Q_arm, q_prev)),
         ("master.forward", 1, n1, loop(dev.forward, s_q_dev)),
         ("master.forward", m, m, lambda: dev.forward(q_dev)),
@@ -120,7 +133,10 @@ def main(argv=None):
         ("master.inverse", m, m, lambda: dev.inverse(T_dev)),
         ("master.jacobian", 1, n1, loop(dev.jacobian, s_q_dev)),
         ("master.jacobian", m, m, lambda: dev.jacobian(q_dev)),
+        ("master.joint_torques", 1, n1, lambda: [dev.joint_torques(q, w) for q, w in zip(
+            s_q_dev, s_w, strict=True)]),
         ("master.joint_torques", m, m, lambda: dev.joint_torques(q_dev, wrench[:m])),
+        ("mujoco.mj_kinematics (crs_a465)", 1, n1, mj_kin),
         ("master tick (fwd+jac+tau)", 1, n1, tick_loop),
     ]
     results = []
@@ -148,13 +164,29 @@ def main(argv=None):
 
     by = {(r["name"], r["batch"]): r for r in results}
     tick = by[("master tick (fwd+jac+tau)", 1)]
+    one = {k: by[(k, 1)]["us_per_pose_best"] for k in (
+        "crs.forward", "crs.jacobian", "crs.inverse (all 8)", "crs.select", "master.forward",
+        "master.joint_torques")}
     goals = [
-        ("CRS forward batched >= 1,000,000 poses/s",
-         by[("crs.forward", n)]["poses_per_s_best"], 1e6, ">="),
-        ("CRS all-8 IK batched >= 200,000 poses/s",
-         by[("crs.inverse (all 8)", n)]["poses_per_s_best"], 2e5, ">="),
-        ("master fwd+jac+tau tick <= 100 us", tick["us_per_pose_best"], 100.0, "<="),
+        ("CRS forward, one pose <= 3 us", one["crs.forward"], 3.0, "<="),
+        ("CRS jacobian, one pose <= 3 us", one["crs.jacobian"], 3.0, "<="),
+        ("CRS inverse (all 8), one pose <= 10 us", one["crs.inverse (all 8)"], 10.0, "<="),
+        ("CRS select, one pose <= 5 us", one["crs.select"], 5.0, "<="),
+        ("master forward, one pose <= 8 us", one["master.forward"], 8.0, "<="),
+        ("master joint_torques, one pose <= 10 us", one["master.joint_torques"], 10.0, "<="),
+        ("CRS forward batched >= 2,000,000 poses/s",
+         by[("crs.forward", n)]["poses_per_s_best"], 2e6, ">="),
+        ("CRS all-8 IK batched >= 500,000 poses/s",
+         by[("crs.inverse (all 8)", n)]["poses_per_s_best"], 5e5, ">="),
+        ("master forward batched >= 1,000,000 poses/s",
+         by[("master.forward", m)]["poses_per_s_best"], 1e6, ">="),
     ]
+    try:  # Pinocchio's figures beside ours, where it is installed (not a dependency)
+        import pinocchio  # noqa: F401
+        print("pinocchio is installed: time it with the same poses to compare")
+    except ImportError:
+        print("pinocchio: not installed (optional; the issue quotes 1.6 us forward and "
+              "Jacobian of a 6R arm)")
     goals = [dict(goal=g, value=v, target=tgt,
                   status="PASS" if (v >= tgt if op == ">=" else v <= tgt) else "MISS")
              for g, v, tgt, op in goals]
@@ -173,10 +205,10 @@ def main(argv=None):
           f"numpy {np.__version__}, mujoco {mujoco.__version__}, {platform.python_version()}, "
           f"{os.cpu_count()} cpus (1 thread)")
     print(f"master poses reachable: {ok_fraction:.1%} of the sampled box ({m} used)\n")
-    print(f"{'case':<31}{'batch':>8}{'poses/s best':>15}{'poses/s med':>15}"
+    print(f"{'case':<33}{'batch':>8}{'poses/s best':>15}{'poses/s med':>15}"
           f"{'us/pose best':>14}{'us/pose med':>13}")
     for r in results:
-        print(f"{r['name']:<31}{r['batch']:>8}{r['poses_per_s_best']:>15,.0f}"
+        print(f"{r['name']:<33}{r['batch']:>8}{r['poses_per_s_best']:>15,.0f}"
               f"{r['poses_per_s_median']:>15,.0f}{r['us_per_pose_best']:>14.3f}"
               f"{r['us_per_pose_median']:>13.3f}")
     print("\nratios (less sensitive to machine load than absolute times):")
@@ -184,7 +216,7 @@ def main(argv=None):
         print(f"  {k:<40}{v:>10.3f}")
     print("\ngoals (best of repeats):")
     for g in goals:
-        print(f"  [{g['status']}] {g['goal']:<44} measured {g['value']:,.1f}")
+        print(f"  [{g['status']}] {g['goal']:<46} measured {g['value']:,.2f}")
     if args.json:
         meta = dict(batch=n, singles=n1, repeats=R, numpy=np.__version__,
                     mujoco=mujoco.__version__, python=platform.python_version(),

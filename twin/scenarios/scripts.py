@@ -61,7 +61,8 @@ class SegmentScript:
         T = np.broadcast_to(self.home, (n, 4, 4)).copy()
         twist = np.zeros((n, 6))
         seg = (ts // st).astype(np.int64)
-        for k, (axis, amp, om) in enumerate(self.segments):
+        for k in range(max(int(seg[0]), 0), min(int(seg[-1]) + 1, len(self.segments))):
+            axis, amp, om = self.segments[k]
             sel = np.nonzero(seg == k)[0]
             if not sel.size:
                 continue
@@ -73,9 +74,13 @@ class SegmentScript:
             v = amp * (om * np.cos(om * tau) * w + np.sin(om * tau) * dw)
             if axis < 3:
                 T[sel, axis, 3] += x
-            else:
-                for i, xi in zip(sel.tolist(), x.tolist(), strict=True):
-                    T[i, :3, :3] = _axis_rotation(axis - 3, xi) @ self.home[:3, :3]
+            else:  # _axis_rotation of every x, then the same product with home
+                i = axis - 3
+                j, m = (i + 1) % 3, (i + 2) % 3
+                c, s = np.cos(x), np.sin(x)
+                R = np.broadcast_to(np.eye(3), (len(sel), 3, 3)).copy()
+                R[:, j, j], R[:, j, m], R[:, m, j], R[:, m, m] = c, -s, s, c
+                T[sel, :3, :3] = R @ self.home[:3, :3]
             twist[sel, axis] = v
         return T, twist, np.ones(n)
 

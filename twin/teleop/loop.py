@@ -269,12 +269,9 @@ class TeleopLoop:
 
     def _block_times(self, n: int) -> np.ndarray:
         """The times of the next n ticks, accumulated as mj_step2 advances d.time."""
-        ts = np.empty(n)
-        t, dt = float(self._ls[K.LS_TIME]), self.model.opt.timestep
-        for k in range(n):
-            ts[k] = t
-            t = t + dt
-        return ts
+        steps = np.full(n, self.model.opt.timestep)
+        steps[0] = self._ls[K.LS_TIME]
+        return np.cumsum(steps)  # sequential sums: t_k+1 = t_k + dt, as mj_step2 adds
 
     def _refill_noise(self, n: int) -> None:
         """At least n rows of F/T noise after the cursor, drawn in order from the run's rng:
