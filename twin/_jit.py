@@ -11,13 +11,43 @@ Options, and why:
   so results are reproducible bit for bit (the parity tests compare logs to golden ones).
 * ``NUMBA_DISABLE_JIT=1`` (numba's own switch) runs every kernel as the plain Python it is
   written in: slow, but debuggable, and the tests run both ways where that is cheap.
+
+Cache validity: numba invalidates a cached function when *its own* file changes, not when a
+kernel it calls (from another file, compiled into it) does, so an edited kinematics kernel
+would leave the loop's cached machine code stale.  The cache therefore lives in a directory
+named by a hash of every source file of the package (``twin/__pycache__/numba-HASH``): any
+edit starts a fresh cache (the first run after it compiles again, about a minute for the
+loop).  ``NUMBA_CACHE_DIR``, if set by the user, wins.  This module must be imported before
+numba (every kernel module imports it first).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
-import numba
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _source_hash() -> str:
+    h = hashlib.sha1()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        h.update(str(path.relative_to(_PACKAGE)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    base = _PACKAGE / "__pycache__"
+    if not os.access(_PACKAGE, os.W_OK):  # a read-only install: the user's cache
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "haptic-twin"
+    return str(base / f"numba-{_source_hash()}")
+
+
+os.environ.setdefault("NUMBA_CACHE_DIR", _cache_dir())
+
+import numba  # noqa: E402
 
 __all__ = ["njit", "JIT_ENABLED"]
 

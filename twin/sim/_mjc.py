@@ -21,9 +21,13 @@ import glob
 import os
 
 import mujoco
+
+# isort: off
+import twin._jit  # noqa: F401  (sets numba's cache directory before numba is imported)
 from llvmlite import ir
 from numba import types
 from numba.core.extending import intrinsic
+# isort: on
 
 __all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path"]
 
