@@ -81,9 +81,9 @@ The ``api_*`` kernels are per-pose kernels with the public API's input checks fo
 (they return a status instead of computing on a non-finite input or a pose the validator
 must see), for the Python wrappers only.
 
-Callers compiled in other files embed these kernels in their own numba cache, and numba
-does not notice when this file changes (its cache invalidation is per file): clear their
-``__pycache__`` after editing the kernels.
+Callers compiled in other files embed these kernels in their own machine code; numba's
+own cache would not notice an edit here, which is why ``twin._jit`` names the cache
+directory by a hash of the package's sources.
 """
 
 from __future__ import annotations
