@@ -452,10 +452,26 @@ def _mujoco_warnings(t, ls, warn, ev):
 
 
 @njit
+def scratch():
+    """The per-tick work arrays (no state survives a tick in them), allocated once per block
+    inside the kernel rather than passed in: each array argument costs the dispatcher."""
+    f3, f4, f6, f7 = np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(7)
+    return (f7, np.zeros(7, np.int64), f6.copy(), f6.copy(), np.zeros(6, np.bool_), f7.copy(),
+            np.zeros((4, 4)), f6.copy(), f7.copy(), np.zeros((4, 4)), np.zeros((4, 4)),
+            np.zeros((8, 6)), f6.copy(), f6.copy(), f6.copy(), f7.copy(), f6.copy(), f6.copy(),
+            f6.copy(), f6.copy(), np.zeros(2, np.int64), f7.copy(), f7.copy(),
+            np.zeros(7, np.int64), np.zeros(7, np.int64), f7.copy(), np.zeros(7, np.bool_),
+            f7.copy(), np.zeros(7, np.bool_), np.zeros((3, 3)), f3, np.zeros(9), f4,
+            np.zeros((4, 4)))
+
+
+@njit
 def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-              noise, tk, sc, rows, ev, flt):
+              noise, rows, ev, flt):
     """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
     ``ev`` (``ls[LS_EVENTS]`` of them).  Returns the number of ticks run."""
+    sc = scratch()
+    tk = np.zeros(TK_SIZE)
     ls[LS_EVENTS] = 0.0
     t = ls[LS_TIME]
     warn = mjb[10]

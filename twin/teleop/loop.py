@@ -225,14 +225,6 @@ class TeleopLoop:
         self._ls = np.zeros(K.LS_SIZE)
         self._ls[K.LS_TIME] = d.time
         self._ls[K.LS_WARN0:K.LS_WARN0 + len(d.warning.number)] = d.warning.number
-        f, i, b = np.float64, np.int64, np.bool_
-        shapes = [(7, f), (7, i), (6, f), (6, f), (6, b), (7, f), ((4, 4), f), (6, f), (7, f),
-                  ((4, 4), f), ((4, 4), f), ((8, 6), f), (6, f), (6, f), (6, f), (7, f),
-                  (6, f), (6, f), (6, f), (6, f), (2, i), (7, f), (7, f), (7, i), (7, i),
-                  (7, f), (7, b), (7, f), (7, b), ((3, 3), f), (3, f), (9, f), (4, f),
-                  ((4, 4), f)]
-        self._sc = tuple(np.zeros(s, dtype=t) for s, t in shapes)
-        self._tk = np.zeros(K.TK_SIZE)
         self.rows = np.zeros((BLOCK_TICKS, TELEOP_LAYOUT.width))
         self._ev = np.zeros((4 * BLOCK_TICKS + 16, 4))
         self._noise = np.zeros((0, 6))
@@ -311,8 +303,8 @@ class TeleopLoop:
         d = self.data
         K.run_block(n, self._fn, np.uint64(self.model._address), np.uint64(d._address),
                     self._lp, self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd,
-                    self._mgd, op, push, self.watchdog.kernel_state, self._noise, self._tk,
-                    self._sc, self.rows, self._ev, self._faults)
+                    self._mgd, op, push, self.watchdog.kernel_state, self._noise, self.rows,
+                    self._ev, self._faults)
         self._events_to_text()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
