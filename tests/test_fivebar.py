@@ -407,7 +407,7 @@ def test_plane_coordinates_are_the_end_point_in_the_linkage_plane(name):
     p = np.stack([x, rho * np.cos(q[:, 0]), rho * np.sin(q[:, 0])], -1)
     np.testing.assert_array_equal(p, fb.forward(q))
     assert fb.plane_coordinates(q[0]) == (x[0], rho[0])
-    n = 2 * (len(q) // 2)  # the design study's old private call, kept working, any shape
-    x2, rho2 = fb._pf(None, q[:n, 1].reshape(2, -1), q[:n, 2].reshape(2, -1))
+    n = 2 * (len(q) // 2)  # any leading shape
+    x2, rho2 = fb.plane_coordinates(q[:n].reshape(2, -1, 3))
     np.testing.assert_array_equal(x2.ravel(), x[:n])
     np.testing.assert_array_equal(rho2.ravel(), rho[:n])

@@ -257,6 +257,8 @@ class SlaveController:
         self.smoother = SigmoidSmoother(cfg.sigmoid_duration)
         self._Q, self._q = np.empty((8, 6)), np.empty(6)
         self._zero6 = np.zeros(6)
+        arm = self.arm  # the kernels' views of the arm, fetched once (each is a copy)
+        self._arm_arrays = (arm.kernel_geometry, arm.kernel_limits, arm.kernel_weights)
 
     # state views
     @property
@@ -288,10 +290,9 @@ class SlaveController:
         move a joint faster than ``max_speed`` is shortened along the same joint-space
         direction (``speed_limited`` tells)."""
         T = np.ascontiguousarray(T_0_6, dtype=float)
-        arm = self.arm
-        return bool(slave_set_target(arm.kernel_geometry, arm.kernel_limits, arm.kernel_weights,
-                                     self.kernel_params, self.kernel_state, T, self._Q,
-                                     self._q))
+        geom, limits, weights = self._arm_arrays
+        return bool(slave_set_target(geom, limits, weights, self.kernel_params,
+                                     self.kernel_state, T, self._Q, self._q))
 
     def torques(self, theta: np.ndarray, t: float) -> np.ndarray:
         """(5.53) on measured angles ``theta`` at time ``t``, plus gravity feed-forward."""

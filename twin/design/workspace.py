@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster, _xp
+from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster
 
 #: Table 4.2's dexterous box: X 160, Y 100, Z 100 mm (m, full edges).
 DEXTEROUS_BOX = 2.0 * DEXTEROUS_HALF_EXTENTS
@@ -89,7 +89,7 @@ def planar_crossing(fivebar, q) -> np.ndarray:
     base segment.
     """
     q = np.asarray(q)
-    x, rho = fivebar._pf(_xp.ARRAY, q[..., 1], q[..., 2])
+    x, rho = fivebar.plane_coordinates(q)
     l1, l2, l5 = fivebar.l1, fivebar.l2, fivebar.l5
     b3 = np.stack(np.broadcast_arrays(l1, 0.0 * x), -1)
     b2 = np.stack(np.broadcast_arrays(-l1, 0.0 * x), -1)

@@ -109,21 +109,6 @@ class _FiveBarBase:
             return float(out[0, 0]), float(out[0, 1])
         return out[:, 0].reshape(lead), out[:, 1].reshape(lead)
 
-    def _pf(self, m, q2, q3):
-        """``plane_coordinates`` of shoulder angles q2, q3 (floats or arrays).
-
-        Kept for ``twin.design.workspace.planar_crossing``, which still passes the namespace
-        ``m`` of the old component-wise code (ignored here); use ``plane_coordinates``.
-        """
-        q2a, q3a = np.broadcast_arrays(np.asarray(q2, dtype=np.float64),
-                                       np.asarray(q3, dtype=np.float64))
-        out = np.empty(q2a.shape + (2,))
-        _k.fivebar_plane_batch(self._geom, _c(q2a.reshape(-1)), _c(q3a.reshape(-1)),
-                               out.reshape(-1, 2))
-        if out.ndim == 1:
-            return float(out[0]), float(out[1])
-        return out[..., 0], out[..., 1]
-
     # -- public 3-D API -----------------------------------------------------------------------
     def forward(self, q) -> np.ndarray:
         """End point O3 in {b} (..., 3) (m) from motor angles ``q`` (..., 3) (rad).
