@@ -45,14 +45,36 @@ def _cache_dir() -> str:
     return str(base / f"numba-{_source_hash()}")
 
 
-os.environ.setdefault("NUMBA_CACHE_DIR", _cache_dir())
+def _prune(current: Path) -> None:
+    """Drop caches of older sources, a day after their last use (they can never hit again
+    unless the sources return to that exact state)."""
+    import shutil
+    import time
+
+    for old in current.parent.glob("numba-*"):
+        if old != current and time.time() - old.stat().st_mtime > 86400:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = _cache_dir()
+    if not Path(os.environ["NUMBA_CACHE_DIR"]).exists() and Path(
+            os.environ["NUMBA_CACHE_DIR"]).parent.exists():
+        _prune(Path(os.environ["NUMBA_CACHE_DIR"]))
 
 import numba  # noqa: E402
 
-__all__ = ["njit", "JIT_ENABLED"]
+__all__ = ["njit", "JIT_ENABLED", "cache_is_warm"]
 
 #: False when numba's JIT is switched off (``NUMBA_DISABLE_JIT=1``): kernels run as Python.
 JIT_ENABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+
+
+def cache_is_warm() -> bool:
+    """Whether the loop's compiled kernels are in the on-disk cache (no compile ahead)."""
+    if not JIT_ENABLED:
+        return True
+    return any(Path(os.environ["NUMBA_CACHE_DIR"]).rglob("kernel.run_block-*.nbi"))
 
 
 def njit(fn=None, **options):

@@ -48,12 +48,19 @@ def _run(args, parser) -> int:
         print(f"twin run: {exc}", file=sys.stderr)
         return 2
     from ._outputs import writable_dir
-    from .teleop.run import run_scenario
 
     reason = writable_dir(args.out)
     if reason is not None:
         print(f"twin run: --out: cannot write into {args.out!r} ({reason})", file=sys.stderr)
         return 2
+    from ._jit import cache_is_warm
+
+    if not cache_is_warm():
+        print("twin run: compiling the simulation kernels (the first run after an install "
+              "or a source change; about two minutes, cached for the next runs)",
+              file=sys.stderr, flush=True)
+    from .teleop.run import run_scenario
+
     summary = run_scenario(args.scenario, params, args.out,
                            progress=False if args.quiet else None)
     print(f"{args.scenario}: {summary['simulated_time_s']:.2f} s simulated in "

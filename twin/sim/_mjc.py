@@ -67,6 +67,15 @@ def ccall(typingctx, fnaddr, args):
     return types.void(fnaddr, args), codegen
 
 
+if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through ctypes
+
+    def ccall(fnaddr, args):  # noqa: F811
+        """Plain-Python ``ccall``: the C function at ``fnaddr`` called through ctypes."""
+        types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
+        fn = ctypes.CFUNCTYPE(None, *types_)(int(fnaddr))
+        fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
+
+
 def library_path() -> str:
     """The ``libmujoco`` shared library inside the installed ``mujoco`` package."""
     here = os.path.dirname(mujoco.__file__)

@@ -1,0 +1,51 @@
+"""The kernels are plain Python: with numba's JIT off (``NUMBA_DISABLE_JIT=1``) they give
+the same results.  Run in subprocesses (numba reads the switch at import)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from twin import scenarios
+from twin.log.ticks import TELEOP_LAYOUT
+from twin.teleop.loop import TeleopLoop
+
+ROOT = Path(__file__).resolve().parent.parent
+CASE = ("contact", ["approach=0.1", "hold=0.05"], 0.2)  # reaches the table within 0.2 s
+
+_SCRIPT = """
+import sys, numpy as np
+from twin import scenarios
+from twin.teleop.loop import TeleopLoop
+name, sets, duration = {case!r}
+cfg, script, push = scenarios.get(name).build(scenarios.parameters(name, sets, duration))
+loop = TeleopLoop(cfg, script, push)
+np.save(sys.argv[1], np.concatenate([loop.run(50).copy() for _ in range(4)]))
+"""
+
+
+def _env():
+    return dict(os.environ, NUMBA_DISABLE_JIT="1")
+
+
+def test_the_loop_without_jit_gives_the_same_rows(tmp_path):
+    out = tmp_path / "rows.npy"
+    subprocess.run([sys.executable, "-c", _SCRIPT.format(case=CASE), str(out)], check=True,
+                   env=_env(), cwd=ROOT)
+    name, sets, duration = CASE
+    cfg, script, push = scenarios.get(name).build(scenarios.parameters(name, sets, duration))
+    loop = TeleopLoop(cfg, script, push)
+    rows = np.concatenate([loop.run(50).copy() for _ in range(4)])
+    timing = TELEOP_LAYOUT.column("/loop/timing", "controller_s")  # wall clock: differs
+    keep = np.arange(TELEOP_LAYOUT.width) != timing
+    np.testing.assert_array_equal(np.load(out)[:, keep], rows[:, keep])
+
+
+def test_kernel_unit_tests_pass_without_jit():
+    """The device models' and the arm's own tests, with every kernel run as Python."""
+    files = ["tests/test_hardware.py", "tests/test_crs_a465.py"]
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
+                        *files], env=_env(), cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
