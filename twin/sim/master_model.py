@@ -57,7 +57,8 @@ FRICTION = {"waist": 0.025, "shoulder": 0.007, "roll": 0.0002}
 #: each waist holds no gravity torque at home ("adjusted to oppose gravity", §4.2.1).
 COUNTERWEIGHT_ARM = 0.080
 
-#: Loop-closure constraint softness; see ../shared/notes/mujoco.md (solref >= 2 dt).
+#: Loop-closure constraint softness: MuJoCo clamps solref[0] to >= 2 dt; measured with this
+#: model (models/haptic6dof.md), 0.002 s keeps the closure violation below 1e-5 m moving.
 CONNECT_SOLREF = "0.002 1"
 CONNECT_SOLIMP = "0.9999 0.9999 0.001 0.5 2"
 
