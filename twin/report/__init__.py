@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import html, metrics, plots
+# html, metrics and plots (matplotlib, the kinematics) are imported by the functions that
+# use them, so that ``twin --help`` (which imports twin.report.cli) stays light.
 
 __all__ = ["build_report", "compute_metrics"]
 
@@ -16,12 +17,16 @@ def compute_metrics(mcap_path) -> dict:
     """The metrics of the run in ``mcap_path`` (what ``build_report`` writes to metrics.json)."""
     from twin.log import read_run
 
+    from . import metrics
+
     m, _ = metrics.compute(read_run(mcap_path))
     m["source"] = str(mcap_path)
     return m
 
 
 def _images(run, m: dict, arrays: dict) -> list[tuple[str, bytes]]:
+    from . import metrics, plots
+
     out = []
     params = m["parameters"] or {}
     if "tracking" in arrays:
@@ -59,6 +64,8 @@ def _images(run, m: dict, arrays: dict) -> list[tuple[str, bytes]]:
 def build_report(mcap_path, out_dir) -> dict:
     """Write ``out_dir/report.html`` and ``out_dir/metrics.json``; return the metrics."""
     from twin.log import read_run
+
+    from . import html, metrics
 
     run = read_run(mcap_path)
     m, arrays = metrics.compute(run)
