@@ -1,11 +1,11 @@
-"""twin.log: MCAP run logs (layout, round trip, interrupted and killed runs, validation)."""
+"""twin.log (log format 2): tick blocks round trip bit for bit, Foxglove-facing topics decode
+against their schemas, interrupted, killed and cut runs, format-1 files, validation."""
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -16,386 +16,525 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.stream_reader import StreamReader
 
 from twin.log import (
-    FOXGLOVE_LOG_LEVELS,
-    TOPICS,
+    LOG_FORMAT,
+    TELEOP_LAYOUT,
+    LogFormatError,
     LogValidationError,
     RunLogger,
-    SchemaError,
-    check_schema,
+    TickLayout,
+    TopicLayout,
+    codec,
     decode_metadata_value,
     encode_metadata_value,
+    fox,
     read_run,
-    validate,
 )
+from twin.log.golden import golden_names, load_golden, rows_from_arrays
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMES7 = [f"A{i}" for i in range(1, 8)]
-NAMES6 = [f"J{i}" for i in range(1, 7)]
+L = TELEOP_LAYOUT
 FIXTURE_OK = [HealthCheck.function_scoped_fixture]  # tmp_path: each example rewrites its file
-POSE_TOPICS = ["/master/pose", "/slave/pose_cmd", "/slave/pose_ref", "/slave/pose"]
-
-# topic -> {field: (JSON type of the items or of the field, array length or None)}
-EXPECTED_FIELDS = {
-    "/master/joint_state": {"name": ("string", 7), "position": ("number", 7),
-                            "velocity": ("number", 7), "effort": ("number", 7)},
-    "/master/motors": {"current": ("number", 7), "voltage": ("number", 7),
-                       "counts": ("integer", 7)},
-    "/master/wrench_cmd": {"force": ("number", 3), "torque": ("number", 3)},
-    "/slave/joint_state": {"name": ("string", 6), "position": ("number", 6),
-                           "velocity": ("number", 6), "effort": ("number", 6)},
-    "/slave/wrench": {"force": ("number", 3), "torque": ("number", 3)},
-    "/closure": {"violation_max": ("number", None)},
-    "/events": {"timestamp": ("object", None), "level": ("string", None),
-                "text": ("string", None)},
-    "/tf": {"transforms": ("object", None)},
-    **{t: {"timestamp": ("object", None), "frame_id": ("string", None),
-           "pose": ("object", None)} for t in POSE_TOPICS},
-}
+STATIC = [("world", "master_base", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)),
+          ("world", "slave_base", (0.9, 0.1, 0.0), (0.0, 0.0, 0.7071067811865476,
+                                                   0.7071067811865476))]
+TF = [("master_base", "stylus", "/master/stylus"), ("slave_base", "tool", "/slave/pose")]
+PUBLISHED = ["/master/pose", "/slave/pose_cmd", "/slave/pose_ref", "/slave/pose",
+             "/master/stylus", "/master/joint_state", "/slave/joint_state",
+             "/master/wrench_cmd", "/slave/wrench"]
 
 
-def stamp(t):
-    sec, nsec = divmod(round(t * 1e9), 10**9)
-    return {"sec": sec, "nsec": nsec}
+def smooth_fill(topic, field, t):
+    """Stand-ins for the row topics the goldens lack: smooth full-precision values."""
+    w = L.offsets[(topic, field)][1]
+    return np.sin(np.outer(t, np.arange(1, w + 1)) * 1.7) * 0.01 + 0.1
 
 
-def pose_payload(t, frame, p, q):
-    return {"timestamp": stamp(t), "frame_id": frame,
-            "pose": {"position": dict(zip("xyz", p, strict=True)),
-                     "orientation": dict(zip("xyzw", q, strict=True))}}
+def golden_rows(name: str) -> np.ndarray:
+    return rows_from_arrays(load_golden(name), fill=smooth_fill)
 
 
-def log_tick(log, t, rng, as_numpy=True):
-    """Log every standard topic once at time t; return {topic: expected payload}."""
-    def vec(n):
-        v = rng.standard_normal(n)
-        return v if as_numpy else v.tolist()
-
-    def plain(v):  # what the payload holds: Python floats
-        return v.tolist() if isinstance(v, np.ndarray) else list(v)
-
-    exp = {}
-    q7, v7, e7 = vec(7), vec(7), vec(7)
-    log.joint_state("/master/joint_state", t, NAMES7, q7, v7, e7)
-    exp["/master/joint_state"] = {"name": NAMES7, "position": plain(q7), "velocity": plain(v7),
-                                  "effort": plain(e7)}
-    cur, volt = vec(7), vec(7)
-    counts = rng.integers(-(2**31), 2**31, 7)
-    log.motors(t, cur, volt, counts)
-    exp["/master/motors"] = {"current": plain(cur), "voltage": plain(volt),
-                             "counts": counts.tolist()}
-    for topic, frame in zip(POSE_TOPICS, ["master_base"] + ["slave_base"] * 3, strict=True):
-        p, q = vec(3), vec(4)
-        log.pose(topic, t, frame, p, q)
-        exp[topic] = pose_payload(t, frame, plain(p), plain(q))
-    for topic in ("/master/wrench_cmd", "/slave/wrench"):
-        f, m = vec(3), vec(3)
-        log.wrench(topic, t, f, m)
-        exp[topic] = {"force": plain(f), "torque": plain(m)}
-    q6, v6, e6 = vec(6), vec(6), vec(6)
-    log.joint_state("/slave/joint_state", t, NAMES6, q6, v6, e6)
-    exp["/slave/joint_state"] = {"name": NAMES6, "position": plain(q6), "velocity": plain(v6),
-                                 "effort": plain(e6)}
-    c = float(abs(rng.standard_normal()) * 1e-6)
-    log.closure(t, c)
-    exp["/closure"] = {"violation_max": c}
-    tfs = [("world", "master_base", vec(3), vec(4)), ("master_base", "stylus", vec(3), vec(4))]
-    log.tf(t, tfs)
-    exp["/tf"] = {"transforms": [
-        {"timestamp": stamp(t), "parent_frame_id": a, "child_frame_id": b,
-         "translation": dict(zip("xyz", plain(v), strict=True)),
-         "rotation": dict(zip("xyzw", plain(q), strict=True))} for a, b, v, q in tfs]}
-    return exp
+def bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a).view(np.uint64)
 
 
-def exact(a, b):
-    """Equality that tells -0.0 from 0.0 and int from float."""
-    if isinstance(a, float) or isinstance(b, float):
-        return type(a) is type(b) and float.hex(a) == float.hex(b)
-    if isinstance(a, dict):
-        return (isinstance(b, dict) and a.keys() == b.keys()
-                and all(exact(a[k], b[k]) for k in a))
-    if isinstance(a, list):
-        return (isinstance(b, list) and len(a) == len(b)
-                and all(exact(x, y) for x, y in zip(a, b, strict=True)))
-    return type(a) is type(b) and a == b
-
-
-def write_run(path, ticks=20, seed=0, **kw):
+def odd_rows(n: int, seed: int = 0) -> np.ndarray:
+    """Rows with every kind of float64: random bit patterns (NaN payloads, infinities,
+    subnormals, -0.0), integral-pair columns, constant and copied columns; t = k ms."""
     rng = np.random.default_rng(seed)
-    expected = {t: [] for t in TOPICS}
-    with RunLogger(path, metadata={"scenario": "test", "seed": seed}, **kw) as log:
-        for k in range(ticks):
-            t = k * 1e-3
-            for topic, payload in log_tick(log, t, rng).items():
-                expected[topic].append((t, payload))
-    return expected
+    rows = rng.integers(0, 2**64, (n, L.width), dtype=np.uint64, endpoint=False).view(float)
+    rows[:, 0] = np.arange(n) * 1e-3
+    special = np.array([np.nan, -np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -2.2e-308])
+    rows[rng.integers(0, n, 40), rng.integers(1, L.width, 40)] = rng.choice(special, 40)
+    q, v = L.column("/slave/joint_state", "position"), L.column("/slave/joint_state", "velocity")
+    rows[:, v:v + 6] = rng.standard_normal((n, 6))
+    rows[0, q:q + 6] = rng.standard_normal(6)
+    for k in range(1, n):  # exact Euler integrals, except a few rows
+        rows[k, q:q + 6] = rows[k - 1, q:q + 6] + 0.001 * rows[k, v:v + 6]
+    rows[n // 3, q + 1] += 1e-9
+    c = L.column("/slave/pose_cmd", "pose.orientation")
+    m = L.column("/master/pose", "pose.orientation")
+    rows[:, c:c + 4] = -rows[:, m:m + 4]
+    rows[:, L.column("/closure", "violation_max")] = 1.5e-7
+    return rows
+
+
+def write(path, rows, block=50, events=(), **kw) -> None:
+    kw.setdefault("static_frames", STATIC)
+    kw.setdefault("tf_frames", TF)
+    with RunLogger(path, {"scenario": "test", "seed": 3}, **kw) as log:
+        for s in range(0, len(rows), block):
+            part = rows[s:s + block]
+            log.write_block(part, [e for e in events if part[0, 0] <= e[0] <= part[-1, 0]])
 
 
 def py(code: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=300)
 
 
-# ---------------------------------------------------------------------- layout
+# ---------------------------------------------------------------------- layout, codec
 
 
-def test_topics_fields_and_schemas_are_the_issue_s():
-    assert list(TOPICS) == [
-        "/master/joint_state", "/master/motors", "/master/pose", "/master/wrench_cmd",
-        "/slave/pose_cmd", "/slave/pose_ref", "/slave/pose", "/slave/joint_state",
-        "/slave/wrench", "/closure", "/tf", "/events"]
-    for topic, fields in EXPECTED_FIELDS.items():
-        schema = TOPICS[topic].schema
-        check_schema(schema)
-        assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
-        assert schema["type"] == "object" and schema["additionalProperties"] is False
-        assert list(schema["properties"]) == list(fields), topic
-        assert schema["required"] == list(fields), topic
-        for name, (typ, n) in fields.items():
-            prop = schema["properties"][name]
-            if n is None:
-                assert prop["type"] in (typ, "array"), (topic, name)
-            else:
-                assert prop["type"] == "array", (topic, name)
-                assert prop["items"]["type"] == typ, (topic, name)
-                assert prop["minItems"] == prop["maxItems"] == n, (topic, name)
-    assert TOPICS["/events"].schema["properties"]["level"]["enum"] == [
-        "debug", "info", "warning", "error"]
-    assert dict(FOXGLOVE_LOG_LEVELS) == {"debug": 1, "info": 2, "warning": 3, "error": 4}
+def test_layout_round_trips_through_its_json():
+    assert TickLayout.from_json(L.to_json()) == L
+    assert L.width == 110 and L.column("/master/joint_state", "position") == 1
+    with pytest.raises(ValueError, match="malformed"):
+        TickLayout.from_dict({"topics": [{"topic": "/a"}]})
 
 
-def test_foxglove_schemas_have_foxglove_layouts():
-    pose = TOPICS["/master/pose"].schema
-    assert pose["title"] == "foxglove.PoseInFrame"
-    ts = pose["properties"]["timestamp"]
-    assert ts["required"] == ["sec", "nsec"] and ts["properties"]["nsec"]["maximum"] == 999999999
-    body = pose["properties"]["pose"]["properties"]
-    assert body["position"]["required"] == ["x", "y", "z"]
-    assert body["orientation"]["required"] == ["x", "y", "z", "w"]
-    tf = TOPICS["/tf"].schema
-    assert tf["title"] == "foxglove.FrameTransforms"
-    item = tf["properties"]["transforms"]["items"]
-    assert item["title"] == "foxglove.FrameTransform"
-    assert item["required"] == ["timestamp", "parent_frame_id", "child_frame_id",
-                                "translation", "rotation"]
-    assert item["properties"]["rotation"]["required"] == ["x", "y", "z", "w"]
+@pytest.mark.parametrize("n_rows, block", [(1, 1), (7, 3), (250, 50), (333, 100)])
+def test_codec_round_trip_is_bit_identical(n_rows, block):
+    rows = odd_rows(n_rows, seed=n_rows)
+    enc, dec = codec.BlockEncoder(L, search_every=2), codec.BlockDecoder(L.width)
+    out = [dec.decode(enc.encode(rows[s:s + block]).tobytes())
+           for s in range(0, n_rows, block)]
+    assert np.array_equal(bits(np.concatenate(out)), bits(rows))
 
 
-def test_schemas_stay_inside_what_foxglove_parses():
-    # Foxglove's JSON-schema parser wants one "type" string per property and "properties"
-    # on every object: check every node of every schema.
-    def walk(node, where):
-        assert isinstance(node.get("type"), str), where
-        if node["type"] == "object":
-            assert isinstance(node["properties"], dict), where
-            for k, v in node["properties"].items():
-                walk(v, f"{where}.{k}")
-        if node["type"] == "array":
-            walk(node["items"], f"{where}[]")
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_codec_round_trip_of_random_blocks(data):
+    w = data.draw(st.integers(2, 12))
+    layout = TickLayout((TopicLayout("/a", "pose", (("pose.position", w - 1),)),))
+    n = data.draw(st.integers(1, 40))
+    words = data.draw(st.lists(st.integers(0, 2**64 - 1), min_size=n * w, max_size=n * w))
+    rows = np.array(words, dtype=np.uint64).view(float).reshape(n, w)
+    rows[:, 0] = np.sort(np.abs(np.nan_to_num(rows[:, 0], posinf=1.0)))
+    cut = data.draw(st.integers(1, n))
+    enc, dec = codec.BlockEncoder(layout, search_every=1), codec.BlockDecoder(w)
+    got = np.concatenate([dec.decode(enc.encode(rows[:cut]).tobytes()),
+                          *([dec.decode(enc.encode(rows[cut:]).tobytes())] if cut < n else [])])
+    assert np.array_equal(bits(got), bits(rows))
 
-    for topic, spec in TOPICS.items():
-        walk(spec.schema, topic)
+
+def test_predictors_take_what_the_rows_offer():
+    """An exact Euler integral costs no stored byte at all, a signed copy of an earlier
+    column a byte plane at most, a constant nothing."""
+    rows = odd_rows(100)
+    rows[100 // 3, L.column("/slave/joint_state", "position") + 1] -= 1e-9  # exact again
+    q = L.column("/slave/joint_state", "position")
+    for k in range(1, 100):
+        rows[k, q:q + 6] = rows[k - 1, q:q + 6] + 0.001 * rows[k, q + 6:q + 12]
+    enc = codec.BlockEncoder(L)
+    enc.encode(rows[:50])
+    block = enc.encode(rows[50:]).tobytes()
+    table = np.frombuffer(block, dtype=codec._COLUMN, count=L.width, offset=24)
+    assert (table["mode"][q:q + 6] == codec.INTEGRAL).all()
+    assert (table["planes"][q:q + 6] == 0).all()  # residuals all zero: nothing stored
+    c = L.column("/slave/pose_cmd", "pose.orientation")
+    assert (table["mode"][c:c + 4] == codec.COPYNEG).all()
+    assert (table["ref"][c:c + 4] == L.column("/master/pose", "pose.orientation")
+            + np.arange(4)).all()
+    assert table["planes"][L.column("/closure", "violation_max")] == 0
 
 
-def test_file_channels_schemas_and_encodings(tmp_path):
-    path = tmp_path / "runs" / "deep" / "a.mcap"  # parent directories are created
-    write_run(path, ticks=3)
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    assert summary is not None
-    by_topic = {c.topic: c for c in summary.channels.values()}
-    assert list(by_topic) == list(TOPICS)
-    for topic, ch in by_topic.items():
-        schema = summary.schemas[ch.schema_id]
-        assert ch.message_encoding == "json"
-        assert schema.encoding == "jsonschema"
-        assert schema.name == TOPICS[topic].schema_name
-        assert json.loads(schema.data) == TOPICS[topic].schema
-        assert ch.metadata["description"]
-    assert summary.statistics.message_count == 3 * 11
-    run = read_run(path)
-    assert run.topics == list(TOPICS)
-    assert run.schemas["/slave/pose"] == TOPICS["/slave/pose"].schema
+def test_decoder_rejects_what_it_cannot_read():
+    enc = codec.BlockEncoder(L)
+    block = enc.encode(odd_rows(5)).tobytes()
+    with pytest.raises(codec.CodecError, match="columns"):
+        codec.BlockDecoder(L.width - 1).decode(block)
+    with pytest.raises(codec.CodecError, match="magic"):
+        codec.BlockDecoder(L.width).decode(b"XXXX" + block[4:])
+    with pytest.raises(codec.CodecError, match="bytes"):
+        codec.BlockDecoder(L.width).decode(block[:-1])
 
 
 # ---------------------------------------------------------------------- round trip
 
 
-@pytest.mark.parametrize("as_numpy", [True, False])
-def test_round_trip_of_every_topic_is_exact(tmp_path, as_numpy):
-    rng = np.random.default_rng(7)
-    path = tmp_path / "a.mcap"
-    expected = {t: [] for t in TOPICS}
-    with RunLogger(path, strict=True) as log:
-        for k in range(30):
-            t = 0.25 + k * 1e-3
-            for topic, payload in log_tick(log, t, rng, as_numpy).items():
-                expected[topic].append((t, payload))
-        log.event(t, "warning", "watchdog: missed tick; master torques zeroed, slave held")
-        expected["/events"].append((t, {"timestamp": stamp(t), "level": "warning",
-                                        "text": "watchdog: missed tick; master torques "
-                                                "zeroed, slave held"}))
+@pytest.mark.parametrize("name", golden_names())
+def test_golden_rows_round_trip_bit_identical_through_a_file(tmp_path, name):
+    rows = golden_rows(name)
+    path = tmp_path / f"{name}.mcap"
+    write(path, rows, block=50)
     run = read_run(path)
     assert run.complete and run.status == "completed" and run.error is None
-    for topic, exp in expected.items():
-        got = run.messages(topic)
-        assert len(got) == len(exp), topic
-        for (t_got, p_got), (t_exp, p_exp) in zip(got, exp, strict=True):
-            assert t_got == round(t_exp * 1e9) / 1e9
-            assert exact(p_got, p_exp), (topic, p_got, p_exp)
-        assert [ns for ns, _ in run.raw(topic)] == [round(t * 1e9) for t, _ in exp]
-    js = run.series("/master/joint_state")
-    assert set(js) == {"t", "position", "velocity", "effort"}
-    assert js["position"].shape == (30, 7) and js["position"].dtype == np.float64
-    assert np.array_equal(js["position"],
-                          [p["position"] for _, p in expected["/master/joint_state"]])
-    motors = run.series("/master/motors")
-    assert motors["counts"].dtype == np.int64
-    assert np.array_equal(motors["counts"], [p["counts"] for _, p in expected["/master/motors"]])
-    pose = run.series("/slave/pose_ref")
-    assert pose["pose.position"].shape == (30, 3) and pose["pose.orientation"].shape == (30, 4)
-    assert np.array_equal(pose["pose.orientation"][:, 3],
-                          [p["pose"]["orientation"]["w"] for _, p in expected["/slave/pose_ref"]])
-    wrench = run.series("/slave/wrench")
-    assert wrench["force"].dtype == np.float64 and wrench["force"].shape == (30, 3)
-    assert np.array_equal(run.series("/closure")["violation_max"],
-                          [p["violation_max"] for _, p in expected["/closure"]])
-    tf = run.tf_series("master_base", "stylus")
-    assert tf["translation"].shape == (30, 3)
-    assert np.array_equal(tf["rotation"][-1], list(expected["/tf"][-1][1]["transforms"][1]
-                                                   ["rotation"].values()))
-    with pytest.raises(ValueError, match="tf_series"):
-        run.series("/tf")
-    assert run.events()[-1][1:] == ("warning", expected["/events"][-1][1]["text"])
-    assert run.counts["/tf"] == 30 and run.t_start == 0.25
+    assert np.array_equal(bits(run.rows()), bits(rows))
+    golden = load_golden(name)
+    for tl in L.topics:
+        s = run.series(tl.topic)
+        assert list(s) == ["t"] + [f for f, _ in tl.fields]
+        assert np.array_equal(bits(s["t"]), bits(rows[:, 0]))
+        for field, _ in tl.fields:
+            key = f"{tl.topic}|{field}"
+            if key in golden:  # the golden's own values, dtype and shape
+                assert s[field].dtype == golden[key].dtype, key
+                assert s[field].shape == golden[key].shape, key
+                assert np.array_equal(s[field], golden[key]), key
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=FIXTURE_OK)
-@given(values=st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=6,
-                       max_size=6), t=st.floats(0, 1e6))
-def test_any_finite_double_and_time_round_trip(tmp_path, values, t):
-    path = tmp_path / "h.mcap"
-    with RunLogger(path, strict=True) as log:
-        log.wrench("/slave/wrench", t, values[:3], values[3:])
-        log.pose("/master/pose", t, "b", values[:3], values[2:])
-    run = read_run(path)
-    [(ts, w)] = run.messages("/slave/wrench")
-    assert exact(w, {"force": values[:3], "torque": values[3:]})
-    assert run.raw("/slave/wrench")[0][0] == round(t * 1e9)
-    [(_, p)] = run.messages("/master/pose")
-    assert p["timestamp"] == {"sec": round(t * 1e9) // 10**9, "nsec": round(t * 1e9) % 10**9}
+def test_every_kind_of_double_round_trips(tmp_path):
+    rows = odd_rows(301)
+    write(tmp_path / "a.mcap", rows, block=100)
+    run = read_run(tmp_path / "a.mcap")
+    assert np.array_equal(bits(run.rows()), bits(rows))
+    counts = run.series("/master/motors")["counts"]
+    assert counts.dtype == np.float64  # NaN-free integers only become int64
 
 
-def test_pose_timestamp_is_sec_nsec_of_the_simulated_time(tmp_path):
+def test_series_shapes_names_and_integer_counts(tmp_path):
+    rows = golden_rows("free-motion-none")[:120]
+    write(tmp_path / "a.mcap", rows)
+    run = read_run(tmp_path / "a.mcap")
+    s = run.series("/master/motors")
+    assert s["counts"].dtype == np.int64 and s["counts"].shape == (120, 7)
+    assert run.series("/closure")["violation_max"].shape == (120,)
+    p = run.series("/slave/pose")
+    assert p["pose.position"].shape == (120, 3) and p["pose.orientation"].shape == (120, 4)
+    assert run.topics == [tl.topic for tl in L.topics] + ["/tf", "/events"]
+    assert run.counts["/slave/pose"] == 120 and run.t_end == rows[-1, 0]
+    with pytest.raises(KeyError, match="no topic"):
+        run.series("/nope")
+
+
+def test_the_caller_may_reuse_its_buffer_at_once(tmp_path):
+    rows = golden_rows("idle")[:200]
+    buf = np.empty((50, L.width))
+    with RunLogger(tmp_path / "a.mcap") as log:
+        for s in range(0, 200, 50):
+            buf[:] = rows[s:s + 50]
+            log.write_block(buf)
+            buf[:] = np.nan  # the loop overwrites its block right away
+    assert np.array_equal(bits(read_run(tmp_path / "a.mcap").rows()), bits(rows))
+
+
+def test_tf_series_static_and_dynamic_frames_at_the_tf_rate(tmp_path):
+    rows = golden_rows("free-motion-none")[:100]
+    write(tmp_path / "a.mcap", rows)
+    run = read_run(tmp_path / "a.mcap")
+    assert run.published().tolist() == list(range(0, 100, 10))  # 100 Hz of 1 kHz rows
+    tf = run.tf_series("world", "slave_base")
+    assert tf["translation"].shape == (10, 3) and tf["t"].tolist() == rows[::10, 0].tolist()
+    assert (tf["translation"] == [0.9, 0.1, 0.0]).all()
+    tool = run.tf_series("slave_base", "tool")
+    c = L.column("/slave/pose", "pose.position")
+    assert np.array_equal(tool["translation"], rows[::10, c:c + 3])
+    assert np.array_equal(tool["rotation"], rows[::10, c + 3:c + 7])
+    # what is on /tf in the file (decoded in test_foxglove_topics_...) is the same rows
+    assert [t for t, _ in run.raw("/tf")] == [round(t * 1e9) for t in tf["t"]]
+    with pytest.raises(KeyError, match="known"):
+        run.tf_series("world", "moon")
+    write(tmp_path / "b.mcap", rows, foxglove_rate=0)
+    with pytest.raises(KeyError, match="no /tf"):
+        read_run(tmp_path / "b.mcap").tf_series("slave_base", "tool")
+
+
+def test_events_in_blocks_and_outside_and_their_order(tmp_path):
+    rows = golden_rows("idle")[:150]
     path = tmp_path / "a.mcap"
     with RunLogger(path) as log:
-        log.pose("/master/pose", 12.345678901, "master_base", (1, 2, 3), (0, 0, 0, 1))
-        log.tf(12.345678901, [("world", "tool", (0.5, 0, 0), (0, 0, 0.5, 0.5))])
+        log.event(0.0, "info", "start")
+        log.write_block(rows[:100], [(0.05, "warning", "watchdog: stale"),
+                                     (0.01, "debug", "é ünïcode")])
+        log.event(0.12, "error", "held")
+        log.write_block(rows[100:])
+    ev = read_run(path).events()
+    assert ev == [(0.0, "info", "start"), (0.01, "debug", "é ünïcode"),
+                  (0.05, "warning", "watchdog: stale"), (0.12, "error", "held")]
+
+
+def test_metadata_round_trip(tmp_path):
+    meta = {"scenario": "free-motion", "seed": 7, "parameters": {"gain": [1.0, 2.5]},
+            "note": "42", "limit": float("inf")}
+    path = tmp_path / "a.mcap"
+    with RunLogger(path, meta) as log:
+        log.add_metadata("calibration", {"offset": 0.25})
     run = read_run(path)
-    [(t, p)] = run.messages("/master/pose")
-    assert run.raw("/master/pose")[0][0] == 12_345_678_901
-    assert p == {"timestamp": {"sec": 12, "nsec": 345_678_901}, "frame_id": "master_base",
-                 "pose": {"position": {"x": 1, "y": 2, "z": 3},
-                          "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
-    [(_, tf)] = run.messages("/tf")
-    assert tf == {"transforms": [{"timestamp": {"sec": 12, "nsec": 345_678_901},
-                                  "parent_frame_id": "world", "child_frame_id": "tool",
-                                  "translation": {"x": 0.5, "y": 0, "z": 0},
-                                  "rotation": {"x": 0, "y": 0, "z": 0.5, "w": 0.5}}]}
-
-
-def test_payloads_are_compact_json(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path) as log:
-        log.wrench("/master/wrench_cmd", 0.0, np.array([1.5, -0.0, 2.0]), [0.1, 0.2, 0.3])
-    [(_, data)] = read_run(path).raw("/master/wrench_cmd")
-    assert data == b'{"force":[1.5,-0.0,2.0],"torque":[0.1,0.2,0.3]}'
-
-
-@given(st.lists(st.floats(allow_nan=False, allow_infinity=False) | st.integers(-5, 5),
-                min_size=14, max_size=14), st.sampled_from(["b", "Θ", 'q"uote']))
-@settings(max_examples=40, deadline=None, suppress_health_check=FIXTURE_OK)
-def test_fast_path_is_byte_identical_to_the_general_path(tmp_path, v, frame):
-    # strict=True always takes the general path (dicts through json); the default logger
-    # writes finite floats straight into the layout after each channel's first message
-    out = {}
-    for strict in (True, False):
-        path = tmp_path / f"{strict}.mcap"
-        with RunLogger(path, strict=strict) as log:
-            for k in range(3):
-                log.pose("/slave/pose", k, frame, v[:3], v[3:7])
-                log.tf(k, [(frame, "c", v[:3], v[3:7]), ("c", frame, v[7:10], v[10:14])])
-        run = read_run(path)
-        out[strict] = (run.raw("/slave/pose"), run.raw("/tf"))
-    assert out[True] == out[False]
-
-
-def test_tf_with_a_non_float_transform_is_still_exact(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path) as log:
-        for k in range(2):  # the second message tries the fast path, then falls back
-            log.tf(k, [("a", "b", (0.5, 0.25, 1.0), (0.0, 0.0, 0.0, 1.0)),
-                       ("b", "c", (1, 2, 3), np.array([0.0, 0.0, 0.0, 1.0], np.float32))])
-    [_, (_, payload)] = read_run(path).messages("/tf")
-    assert payload["transforms"][0]["translation"] == {"x": 0.5, "y": 0.25, "z": 1.0}
-    assert exact(payload["transforms"][1]["translation"], {"x": 1, "y": 2, "z": 3})
-    assert exact(payload["transforms"][1]["rotation"], {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0})
-
-
-def test_scenario_metadata_round_trip(tmp_path):
-    path = tmp_path / "a.mcap"
-    scenario = {"scenario": "free_motion", "seed": 1234, "dt": 0.001, "gains": [1.0, 2.5],
-                "controller": {"kp": [100, 200], "smoothing": {"tau": 0.05}},
-                "force_limit": math.inf, "note": "42", "flag": "true", "none": None,
-                "enabled": True, "empty": "", "unicode": "{6} Θ"}
-    with RunLogger(path, metadata=scenario) as log:
-        log.closure(0.0, 0.0)
-        log.add_metadata("controller", {"name": "pd", "gains": {"kp": 1.5}})
-    run = read_run(path)
-    got = run.metadata["scenario"]
-    for key, value in scenario.items():
-        assert got[key] == value and type(got[key]) is type(value), key
-    assert got["mujoco_version"] and got["log_format"] == "1" and "python_version" in got
-    assert run.metadata["controller"] == {"name": "pd", "gains": {"kp": 1.5}}
+    sc = run.metadata["scenario"]
+    assert sc["seed"] == 7 and sc["parameters"] == {"gain": [1.0, 2.5]} and sc["note"] == "42"
+    assert sc["limit"] == float("inf") and sc["log_format"] == LOG_FORMAT
+    assert "mujoco_version" in sc and "foxglove_sdk_version" in sc
+    assert run.metadata["calibration"] == {"offset": 0.25}
     assert run.metadata["run_end"] == {"status": "completed", "reason": "", "t_end": 0.0,
-                                       "messages": 1}
-    # what other MCAP tools see: plain strings stay plain, the rest is JSON text
-    with open(path, "rb") as f:
-        raw = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
-    assert raw["scenario"]["scenario"] == "free_motion"
-    assert raw["scenario"]["note"] == '"42"' and raw["scenario"]["seed"] == "1234"
-    assert json.loads(raw["scenario"]["controller"]) == scenario["controller"]
+                                       "rows": 0}
+    assert run.layout == L and run.rows().shape == (0, L.width)
 
 
-@given(st.recursive(st.none() | st.booleans() | st.integers() | st.text()
-                    | st.floats(allow_nan=False),
-                    lambda kids: st.lists(kids) | st.dictionaries(st.text(), kids),
-                    max_leaves=10))
+@pytest.mark.parametrize("value", ["free", "42", "true", 1.5, None, [1, "a"], {"k": [2]}])
 def test_metadata_value_codec_is_exact(value):
-    text = encode_metadata_value(value)
-    assert isinstance(text, str)
-    assert decode_metadata_value(text) == value
+    assert decode_metadata_value(encode_metadata_value(value)) == value
 
 
-def test_caller_versions_override_the_defaults(tmp_path):
+def test_same_rows_same_bytes(tmp_path):
+    rows = golden_rows("contact")[:300]
+    write(tmp_path / "a.mcap", rows)
+    write(tmp_path / "b.mcap", rows)
+    a, b = (tmp_path / "a.mcap").read_bytes(), (tmp_path / "b.mcap").read_bytes()
+    # the scenario record holds no time stamp, so two logs of the same rows are one file
+    assert a == b
+
+
+# ---------------------------------------------------------------------- Foxglove topics
+
+
+def _classes(run, topic):
+    """google.protobuf message class of a channel, from the FileDescriptorSet in the file."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    from twin.log.mcapfile import scan
+
+    s = scan(run.path)
+    ch = next(c for c in s.channels.values() if c.topic == topic)
+    sid = next(i for i, (name, _, _) in s.schemas.items() if name == ch.schema_name)
+    name, encoding, data = s.schemas[sid]
+    assert encoding == "protobuf" and ch.message_encoding == "protobuf"
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(data).file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
+def test_foxglove_topics_decode_against_their_schemas_and_match_the_rows(tmp_path):
+    rows = golden_rows("force-feedback")[:300]
+    write(tmp_path / "a.mcap", rows, block=100, events=[(0.1, "warning", "push")])
+    run = read_run(tmp_path / "a.mcap")
+    assert run.channels["/tf"] == "foxglove.FrameTransforms"
+    assert run.channels["/events"] == "foxglove.Log"
+    assert run.channels["/slave/pose"] == "foxglove.PoseInFrame"
+    assert run.channels["/slave/joint_state"] == "foxglove.JointStates"
+    assert run.channels["/slave/wrench"] == "twin.Wrench"
+    assert set(run.channels) == {"/ticks", "/events", "/tf", *PUBLISHED}
+    published = rows[::10]  # 100 Hz: the first row of every 10 ms
+    t_ns = [round(t * 1e9) for t in published[:, 0]]
+    for topic in PUBLISHED:
+        tl = L.topic(topic)
+        cls = _classes(run, topic)
+        raw = run.raw(topic)
+        assert [t for t, _ in raw] == t_ns, topic
+        for (tn, data), row in zip(raw, published, strict=True):
+            m = cls.FromString(data)
+            assert m.timestamp.seconds * 10**9 + m.timestamp.nanos == tn
+            if tl.kind == "pose":
+                c = L.column(topic, "pose.position")
+                p, q = m.pose.position, m.pose.orientation
+                assert m.frame_id == tl.frame
+                assert [p.x, p.y, p.z, q.x, q.y, q.z, q.w] == row[c:c + 7].tolist()
+            elif tl.kind == "joint_state":
+                cp, cv, ce = (L.column(topic, f) for f in ("position", "velocity", "effort"))
+                assert [j.name for j in m.joints] == list(tl.names)
+                for j, joint in enumerate(m.joints):
+                    assert (joint.position, joint.velocity, joint.effort) == \
+                        (row[cp + j], row[cv + j], row[ce + j])
+            else:
+                cf, ct = L.column(topic, "force"), L.column(topic, "torque")
+                assert m.frame_id == tl.frame
+                assert [m.force.x, m.force.y, m.force.z] == row[cf:cf + 3].tolist()
+                assert [m.torque.x, m.torque.y, m.torque.z] == row[ct:ct + 3].tolist()
+    cls = _classes(run, "/tf")
+    for (tn, data), row in zip(run.raw("/tf"), published, strict=True):
+        m = cls.FromString(data)
+        assert [(f.parent_frame_id, f.child_frame_id) for f in m.transforms] == \
+            [(p, c) for p, c, *_ in STATIC] + [(p, c) for p, c, _ in TF]
+        for f in m.transforms:  # every transform is stamped with the row's time
+            assert f.timestamp.seconds * 10**9 + f.timestamp.nanos == tn
+        tool = m.transforms[3]
+        c = L.column("/slave/pose", "pose.position")
+        assert [tool.translation.x, tool.translation.y, tool.translation.z,
+                tool.rotation.x, tool.rotation.y, tool.rotation.z, tool.rotation.w] == \
+            row[c:c + 7].tolist()
+        assert [m.transforms[1].rotation.z, m.transforms[1].translation.x] == \
+            [0.7071067811865476, 0.9]
+    (tn, data), = run.raw("/events")
+    m = _classes(run, "/events").FromString(data)
+    assert (tn, m.level, m.message, m.name) == (100_000_000, 3, "push", "twin")
+
+
+def test_foxglove_encoding_is_foxglove_sdk_s(tmp_path):
+    """With no zero among the doubles, every message is byte for byte what foxglove-sdk's
+    own encoder writes (with zeros, ours keeps the explicit field, which decodes the same)."""
+    from foxglove.messages import (
+        FrameTransform,
+        FrameTransforms,
+        JointState,
+        JointStates,
+        Pose,
+        PoseInFrame,
+        Quaternion,
+        Timestamp,
+        Vector3,
+    )
+
+    from twin.log.writer import _ChunkBuilder
+
+    rng = np.random.default_rng(5)
+    rows = rng.uniform(0.1, 2.0, (3, L.width))
+    rows[:, 0] = [0.25, 1.5, 1234.000000001]
+    topics = ["/master/pose", "/master/joint_state"]
+    static = [("world", "slave_base", (0.9, 0.1, 0.2), (0.1, 0.2, 0.3, 0.9273618495495704))]
+    ft = fox.FoxgloveTopics(L, topics, static, TF[:1])
+    t_ns = [round(t * 1e9) for t in rows[:, 0]]
+    ref = ft.encode(rows, t_ns)
+    built = _ChunkBuilder(ft, 1, [2, 3, 4], 100.0)
+    enc = codec.BlockEncoder(L)
+    records, index = built.records(enc.state, rows, *enc.plan(rows))
+    assert index[0].tolist() == [1] + [2, 3, 4] * 3
+    assert index[1].tolist() == [t_ns[0]] + [t for t in t_ns for _ in range(3)]
+    kernel_msgs = []
+    for off in index[2].tolist():
+        size = struct.unpack_from("<Q", records, off + 1)[0]
+        kernel_msgs.append(records[off + 31:off + 9 + size].tobytes())
+    decoded = codec.BlockDecoder(L.width).decode(kernel_msgs[0])  # the /ticks block
+    assert np.array_equal(bits(decoded), bits(rows))
+    assert kernel_msgs[1:] == [m for row in ref for m in row]  # kernel == numpy reference
+
+    def vec(c):
+        return Vector3(x=r[c], y=r[c + 1], z=r[c + 2])
+
+    def quat(c):
+        return Quaternion(x=r[c], y=r[c + 1], z=r[c + 2], w=r[c + 3])
+
+    for r, tn, msgs in zip(rows, t_ns, ref, strict=True):
+        ts = Timestamp(*divmod(tn, 10**9))
+        c = L.column("/master/pose", "pose.position")
+        assert msgs[0] == PoseInFrame(timestamp=ts, frame_id="master_base",
+                                      pose=Pose(position=vec(c), orientation=quat(c + 3))).encode()
+        tl = L.topic("/master/joint_state")
+        cp = L.column(tl.topic, "position")
+        assert msgs[1] == JointStates(timestamp=ts, joints=[
+            JointState(name=n, position=r[cp + j], velocity=r[cp + 7 + j],
+                       effort=r[cp + 14 + j]) for j, n in enumerate(tl.names)]).encode()
+        s = L.column("/master/stylus", "pose.position")
+        (p, ch, tr, q), = static
+        assert msgs[2] == FrameTransforms(transforms=[
+            FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=ch,
+                           translation=Vector3(x=tr[0], y=tr[1], z=tr[2]),
+                           rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])),
+            FrameTransform(timestamp=ts, parent_frame_id="master_base", child_frame_id="stylus",
+                           translation=vec(s), rotation=quat(s + 3))]).encode()
+
+
+def test_foxglove_rate_and_topics_are_configurable(tmp_path):
+    rows = golden_rows("idle")[:200]
+    write(tmp_path / "a.mcap", rows, foxglove_rate=25.0, foxglove_topics=["/slave/pose"])
+    run = read_run(tmp_path / "a.mcap")
+    assert set(run.channels) == {"/ticks", "/events", "/tf", "/slave/pose"}
+    assert [t for t, _ in run.raw("/slave/pose")] == [k * 40_000_000 for k in range(5)]
+    write(tmp_path / "b.mcap", rows, foxglove_rate=0)
+    run = read_run(tmp_path / "b.mcap")
+    assert set(run.channels) == {"/ticks", "/events"}
+    assert np.array_equal(bits(run.rows()), bits(rows))
+    with pytest.raises(ValueError, match="not a pose topic"):
+        RunLogger(tmp_path / "c.mcap", tf_frames=[("a", "b", "/closure")])
+    with pytest.raises(ValueError, match="no Foxglove message"):
+        RunLogger(tmp_path / "d.mcap", foxglove_topics=["/master/motors"])
+
+
+def test_mcap_s_own_readers_read_the_file(tmp_path):
+    rows = golden_rows("contact")[:400]
+    write(tmp_path / "a.mcap", rows, block=100, events=[(0.2, "info", "contact")])
     path = tmp_path / "a.mcap"
-    with RunLogger(path, metadata={"mujoco_version": "custom"}):
-        pass
-    assert read_run(path).metadata["scenario"]["mujoco_version"] == "custom"
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        n_fox = 40 * (len(PUBLISHED) + 1)
+        assert summary.statistics.message_count == 4 + n_fox + 1
+        assert summary.statistics.chunk_count == 4 == len(summary.chunk_indexes)
+        assert sum(1 for _ in reader.iter_messages(topics=["/slave/pose"])) == 40
+        assert [m.name for m in reader.iter_metadata()] == ["scenario", "run_end"]
+    with open(path, "rb") as f:  # every CRC: chunks, data section, summary
+        records = list(StreamReader(f, validate_crcs=True).records)
+        assert type(records[-1]).__name__ == "Footer"
+    with open(path, "rb") as f:
+        assert sum(1 for _ in NonSeekingReader(f).iter_messages()) == 4 + n_fox + 1
 
 
-def test_determinism_same_inputs_same_bytes(tmp_path):
-    write_run(tmp_path / "a.mcap", ticks=50, seed=3)
-    write_run(tmp_path / "b.mcap", ticks=50, seed=3)
-    a, b = read_run(tmp_path / "a.mcap"), read_run(tmp_path / "b.mcap")
-    for topic in TOPICS:
-        assert a.raw(topic) == b.raw(topic), topic
-    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
-    write_run(tmp_path / "c.mcap", ticks=50, seed=4)
-    assert read_run(tmp_path / "c.mcap").raw("/master/pose") != a.raw("/master/pose")
+# ---------------------------------------------------------------------- validation
+
+
+def test_bad_blocks_are_rejected_before_anything_is_written(tmp_path):
+    rows = golden_rows("idle")[:300]
+    with RunLogger(tmp_path / "a.mcap") as log:
+        log.write_block(rows[100:150])
+        for bad, match in [
+            (rows[100:150].astype(np.float32), "float64"),
+            (rows[100:150, :-1], r"\(n >= 1, 110\)"),
+            (rows[:0], r"\(n >= 1, 110\)"),
+            (list(rows[150:160]), "float64"),
+            (rows[140:160], "before the previous block"),
+            (rows[150:160][::-1], "must not decrease"),
+            (rows[150:260], "max_block"),
+        ]:
+            with pytest.raises(LogValidationError, match=match):
+                log.write_block(bad)
+        nan_t = rows[150:160].copy()
+        nan_t[3, 0] = np.nan
+        with pytest.raises(LogValidationError, match="finite"):
+            log.write_block(nan_t)
+        with pytest.raises(LogValidationError, match="level"):
+            log.write_block(rows[150:160], [(0.15, "fatal", "x")])
+        with pytest.raises(LogValidationError, match="finite"):
+            log.event(float("inf"), "info", "x")
+        with pytest.raises(LogValidationError, match="str"):
+            log.event(0.2, "info", 42)
+        log.write_block(rows[150:200])
+    run = read_run(tmp_path / "a.mcap")
+    assert np.array_equal(bits(run.rows()), bits(rows[100:200]))
+    assert run.events() == []
+
+
+def test_negative_time_is_rejected(tmp_path):
+    rows = golden_rows("idle")[:10]
+    rows[:, 0] -= 1.0
+    with RunLogger(tmp_path / "a.mcap") as log, pytest.raises(LogValidationError,
+                                                               match="negative"):
+        log.write_block(rows)
+
+
+def test_closed_logger_refuses_writes(tmp_path):
+    log = RunLogger(tmp_path / "a.mcap")
+    log.close()
+    log.close()  # idempotent
+    for call in (lambda: log.write_block(golden_rows("idle")[:5]),
+                 lambda: log.event(0.0, "info", "x"), lambda: log.add_metadata("a", {})):
+        with pytest.raises(RuntimeError, match="closed"):
+            call()
+    other = RunLogger(tmp_path / "b.mcap")
+    with pytest.raises(ValueError, match="status"):
+        other.close("done")
+    other.close()
+    assert read_run(tmp_path / "b.mcap").status == "completed"
+
+
+def test_a_writer_thread_failure_reaches_the_caller(tmp_path, monkeypatch):
+    log = RunLogger(tmp_path / "a.mcap")
+    rows = golden_rows("idle")
+
+    def broken(rows):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(log._thread._args[2], "plan", broken)
+    log.write_block(rows[:10])  # handed over; the thread fails on it
+    with pytest.raises(RuntimeError, match="disk full"):
+        for s in range(10, len(rows), 10):  # the next hand-over sees the failure
+            log.write_block(rows[s:s + 10])
+    with pytest.raises(RuntimeError, match="disk full"):
+        log.close()
+    run = read_run(tmp_path / "a.mcap")  # the file is still finished, without the block
+    assert run.complete and run.rows().shape == (0, L.width)
 
 
 # ---------------------------------------------------------------------- interrupted runs
@@ -403,26 +542,28 @@ def test_determinism_same_inputs_same_bytes(tmp_path):
 
 def test_exception_in_the_block_leaves_a_finished_file_saying_error(tmp_path):
     path = tmp_path / "a.mcap"
+    rows = golden_rows("free-motion-none")[:100]
     with pytest.raises(RuntimeError, match="solver diverged"):
         with RunLogger(path, metadata={"seed": 5}) as log:
-            for k in range(10):
-                log.closure(k * 1e-3, 1e-9)
+            log.write_block(rows[:50])
+            log.write_block(rows[50:])
             raise RuntimeError("solver diverged")
     run = read_run(path)
     assert run.complete and run.status == "error"
     assert run.metadata["run_end"]["reason"] == "RuntimeError: solver diverged"
-    assert run.metadata["run_end"]["t_end"] == 0.009
-    t, level, text = run.events()[-1]
-    assert (t, level) == (0.009, "error")
-    assert text == "run error: RuntimeError: solver diverged"
-    assert run.counts["/closure"] == 10 and run.metadata["scenario"]["seed"] == 5
+    assert run.metadata["run_end"]["t_end"] == rows[-1, 0] == 0.099
+    assert run.metadata["run_end"]["rows"] == 100
+    assert run.events()[-1] == (0.099, "error", "run error: RuntimeError: solver diverged")
+    assert np.array_equal(bits(run.rows()), bits(rows)) and run.metadata["scenario"]["seed"] == 5
 
 
 def test_keyboard_interrupt_in_the_block_leaves_a_finished_file_saying_interrupted(tmp_path):
     path = tmp_path / "a.mcap"
     try:
         with RunLogger(path) as log:
-            log.closure(0.5, 0.0)
+            rows = golden_rows("idle")[:501]
+            for s in range(0, 501, 100):
+                log.write_block(rows[s:s + 100])
             raise KeyboardInterrupt
     except KeyboardInterrupt:
         pass
@@ -445,408 +586,63 @@ needs_default_sigterm = pytest.mark.skipif(
 @needs_default_sigint
 def test_real_sigint_is_a_keyboard_interrupt_recorded_as_such(tmp_path):
     path = tmp_path / "a.mcap"
+    rows = golden_rows("idle")
     before = signal.getsignal(signal.SIGINT)
     with pytest.raises(KeyboardInterrupt):
         with RunLogger(path) as log:
-            log.closure(0.1, 0.0)
+            log.write_block(rows[:50])
             os.kill(os.getpid(), signal.SIGINT)
-            for k in range(10**6):  # the signal arrives during this loop at the latest
-                log.closure(0.1 + k * 1e-3, 0.0)
+            for s in range(50, len(rows), 50):  # the signal arrives here at the latest
+                log.write_block(rows[s:s + 50])
     assert signal.getsignal(signal.SIGINT) is before  # handler restored
     run = read_run(path)
     assert run.complete and run.status == "interrupted"
-    assert "SIGINT" in run.metadata["run_end"]["reason"]
-    assert run.events()[-1][2].startswith("run interrupted: KeyboardInterrupt (SIGINT")
+    assert run.metadata["run_end"]["reason"] == "KeyboardInterrupt (SIGINT, Ctrl-C)"
+    assert run.events()[-1][2] == "run interrupted: KeyboardInterrupt (SIGINT, Ctrl-C)"
+    n = len(run.rows())
+    assert n % 50 == 0 and np.array_equal(bits(run.rows()), bits(rows[:n]))
 
 
 @needs_default_sigint
-def test_sigint_during_a_write_is_deferred_until_the_record_is_complete(tmp_path):
+def test_ctrl_c_during_close_waits_for_the_finished_file(tmp_path, monkeypatch):
     path = tmp_path / "a.mcap"
-    with pytest.raises(KeyboardInterrupt):
-        with RunLogger(path, chunk_size=256) as log:
-            original = log._add_message
+    log = RunLogger(path)
+    log.__enter__()
+    log.write_block(golden_rows("idle")[:50])
+    join = log._thread.join
 
-            def interrupted_write(*args):
-                os.kill(os.getpid(), signal.SIGINT)  # handler runs inside the write
-                for _ in range(1000):
-                    pass
-                original(*args)
-                written.append(args[1])
+    def interrupted_join(timeout=None):
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs during close(): deferred
+        join(timeout)
 
-            written = []
-            log._add_message = interrupted_write
-            log.closure(0.002, 1e-6)
-    # the write completed, then the interrupt was raised; the second SIGINT (sent while
-    # close() wrote the final event) waited for the file to be finished and was dropped
-    assert written == [2_000_000, 2_000_000]
+    monkeypatch.setattr(log._thread, "join", interrupted_join)
+    log.__exit__(None, None, None)  # no KeyboardInterrupt escapes
     run = read_run(path)
-    assert run.complete and run.status == "interrupted"
-    assert run.messages("/closure") == [(0.002, {"violation_max": 1e-6})]
-    assert run.events() == [(0.002, "warning",
-                             "run interrupted: KeyboardInterrupt (SIGINT, Ctrl-C)")]
-    with open(path, "rb") as f:  # every chunk is valid for mcap's own reader too
-        assert len(list(make_reader(f, validate_crcs=True).iter_messages())) == 2
+    assert run.complete and run.status == "completed" and len(run.rows()) == 50
 
 
 @needs_default_sigterm
 def test_sigterm_ends_the_run_as_interrupted(tmp_path):
     path = tmp_path / "a.mcap"
+    rows = golden_rows("idle")
     with pytest.raises(SystemExit) as info:
         with RunLogger(path) as log:
-            log.closure(0.0, 0.0)
+            log.write_block(rows[:50])
             os.kill(os.getpid(), signal.SIGTERM)
-            for k in range(10**6):
-                log.closure(k * 1e-3, 0.0)
+            for s in range(50, len(rows), 50):
+                log.write_block(rows[s:s + 50])
     assert info.value.code == 128 + signal.SIGTERM
     run = read_run(path)
     assert run.complete and run.status == "interrupted"
     assert run.metadata["run_end"]["reason"] == "SIGTERM"
 
 
-def test_killed_run_recovers_every_flushed_chunk(tmp_path):
-    """SIGKILL: no handler runs.  Everything up to the last completed chunk is read back."""
-    path = tmp_path / "killed.mcap"
-    result = py(f"""
-        import os, signal
-        from twin.log import RunLogger
-        log = RunLogger({str(path)!r}, metadata={{"seed": 9}}, flush_interval=None)
-        for k in range(200):
-            log.closure(k * 1e-3, k * 1e-9)
-        log.event(0.199, "info", "flushed")
-        log.flush()
-        for k in range(200, 300):   # in the open chunk: lost
-            log.closure(k * 1e-3, k * 1e-9)
-        os.kill(os.getpid(), signal.SIGKILL)
-    """, tmp_path)
-    assert result.returncode == -signal.SIGKILL, result.stderr
-    run = read_run(path)
-    assert not run.complete and run.status == "unfinished" and run.error
-    assert "run_end" not in run.metadata and run.metadata["scenario"]["seed"] == 9
-    assert run.topics == list(TOPICS)
-    assert run.messages("/closure") == [(k / 1000, {"violation_max": k * 1e-9})
-                                        for k in range(200)]
-    assert run.events() == [(0.199, "info", "flushed")]
-    # what mcap's own readers make of it: the seeking reader needs the footer, the
-    # streaming one yields the complete chunks, then raises at the cut
-    with open(path, "rb") as f, pytest.raises(Exception):  # noqa: B017
-        make_reader(f).get_summary()
-    n = 0
-    with open(path, "rb") as f, pytest.raises(Exception):  # noqa: B017
-        for _ in NonSeekingReader(f).iter_messages(log_time_order=False):
-            n += 1
-    assert n == 201
-
-
-def test_flush_interval_bounds_what_a_killed_run_loses(tmp_path):
-    path = tmp_path / "killed.mcap"
-    result = py(f"""
-        import os, signal
-        from twin.log import RunLogger
-        log = RunLogger({str(path)!r}, flush_interval=0.1)
-        for k in range(350):
-            log.closure(k * 1e-3, 0.0)
-        os.kill(os.getpid(), signal.SIGKILL)
-    """, tmp_path)
-    assert result.returncode == -signal.SIGKILL, result.stderr
-    ns = [t for t, _ in read_run(path).raw("/closure")]
-    # a chunk is completed by the first message at or after 0.1, 0.2, 0.3 s
-    assert ns == [k * 1_000_000 for k in range(301)]
-
-
-def test_file_read_while_the_writer_is_open(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, flush_interval=None) as log:
-        for k in range(5):
-            log.closure(k * 1e-3, 0.0)
-        log.flush()
-        log.closure(0.005, 0.0)
-        run = read_run(path)
-        assert not run.complete and run.counts["/closure"] == 5
-    assert read_run(path).counts["/closure"] == 6
-
-
-@settings(max_examples=60, deadline=None, suppress_health_check=FIXTURE_OK)
-@given(cut=st.floats(0, 1))
-def test_a_file_cut_anywhere_reads_as_an_exact_prefix(tmp_path, cut):
-    full = tmp_path / "full.mcap"
-    if not full.exists():
-        write_run(full, ticks=60, chunk_size=2048)
-    data = full.read_bytes()
-    reference = read_run(full)
-    n = int(cut * len(data))
-    part = tmp_path / "part.mcap"
-    part.write_bytes(data[:n])
-    header_end = 8 + 9 + int.from_bytes(data[9:17], "little")  # magic, opcode, length
-    if n < header_end:  # not even the header: not an MCAP file
-        with pytest.raises(ValueError, match="not an MCAP file"):
-            read_run(part)
-        return
-    run = read_run(part)
-    assert run.complete == (n == len(data))
-    for topic in run.topics:
-        got, ref = run.raw(topic), reference.raw(topic)
-        assert got == ref[:len(got)], topic
-    if run.metadata:
-        assert run.metadata["scenario"] == reference.metadata["scenario"]
-
-
-def test_reading_something_that_is_not_mcap_raises(tmp_path):
-    path = tmp_path / "x.mcap"
-    path.write_bytes(b"not an mcap file at all")
-    with pytest.raises(ValueError, match="not an MCAP file"):
-        read_run(path)
-
-
-# ---------------------------------------------------------------------- time
-
-
-def test_decreasing_time_is_rejected_naming_the_topic(tmp_path):
-    with RunLogger(tmp_path / "a.mcap") as log:
-        log.closure(1.0, 0.0)
-        log.pose("/master/pose", 1.0, "b", (0, 0, 0), (0, 0, 0, 1))  # equal time is fine
-        with pytest.raises(ValueError, match=r"/slave/wrench: time 0\.999 s is before"):
-            log.wrench("/slave/wrench", 0.999, (0, 0, 0), (0, 0, 0))
-        with pytest.raises(ValueError, match="/tf: time must be a finite"):
-            log.tf(math.nan, [])
-        with pytest.raises(ValueError, match="/closure: time must not be negative"):
-            log.closure(-1e-3, 0.0)
-        log.closure(1.001, 0.0)  # the rejected calls left the logger usable
-    run = read_run(tmp_path / "a.mcap")
-    assert [t for t, _ in run.messages("/closure")] == [1.0, 1.001]
-    assert run.counts["/slave/wrench"] == 0
-
-
-def test_time_is_rounded_to_the_nanosecond(tmp_path):
-    with RunLogger(tmp_path / "a.mcap") as log:
-        log.closure(0.1 + 0.2, 0.0)  # 0.30000000000000004 s
-        log.closure(np.float64(1.0000000004), 0.0)
-        log.closure(2, 0.0)
-    assert [ns for ns, _ in read_run(tmp_path / "a.mcap").raw("/closure")] == [
-        300_000_000, 1_000_000_000, 2_000_000_000]
-
-
-# ---------------------------------------------------------------------- validation
-
-
-def test_unknown_or_mismatched_topics_are_rejected(tmp_path):
-    with RunLogger(tmp_path / "a.mcap", strict=True) as log:
-        with pytest.raises(LogValidationError, match="'/master/jointstate' is not one of"):
-            log.joint_state("/master/jointstate", 0, NAMES7, [0] * 7, [0] * 7, [0] * 7)
-        with pytest.raises(LogValidationError, match="pose: topic '/slave/wrench'"):
-            log.pose("/slave/wrench", 0, "b", (0, 0, 0), (0, 0, 0, 1))
-        with pytest.raises(LogValidationError, match="unknown topic '/nope'"):
-            log.message("/nope", 0, {})
-
-
-def test_wrong_lengths_and_fields_are_rejected(tmp_path):
-    with RunLogger(tmp_path / "a.mcap", strict=True) as log:
-        with pytest.raises(LogValidationError, match="/slave/joint_state: expected 6"):
-            log.joint_state("/slave/joint_state", 0, NAMES7, [0] * 7, [0] * 7, [0] * 7)
-        with pytest.raises(LogValidationError, match="/master/motors: expected 7"):
-            log.motors(0, [0] * 7, [0] * 6, [0] * 7)
-        with pytest.raises(LogValidationError, match=r"counts\[2\] must be an integer"):
-            log.motors(0, [0] * 7, [0] * 7, [0, 1, 2.5, 3, 4, 5, 6])
-        with pytest.raises(LogValidationError, match="position .3. and quat_xyzw .4."):
-            log.pose("/slave/pose", 0, "b", (0, 0, 0), (0, 0, 1))
-        with pytest.raises(LogValidationError, match="transform 0"):
-            log.tf(0, [("a", "b", (0, 0), (0, 0, 0, 1))])
-        with pytest.raises(LogValidationError, match="level must be one of"):
-            log.event(0, "fatal", "x")
-        with pytest.raises(LogValidationError, match=r"unknown field\(s\) \['extra'\]"):
-            log.message("/closure", 0, {"violation_max": 0.0, "extra": 1})
-        with pytest.raises(LogValidationError, match=r"missing field\(s\) \['torque'\]"):
-            log.message("/slave/wrench", 0, {"force": [0, 0, 0]})
-        # type errors need the full validation (strict, or the channel's first message)
-        with pytest.raises(LogValidationError, match=r"position\[1\]: expected number"):
-            log.joint_state("/master/joint_state", 0, NAMES7, [0, "1", 0, 0, 0, 0, 0],
-                            [0] * 7, [0] * 7)
-        with pytest.raises(LogValidationError, match=r"name\[0\]: expected string"):
-            log.joint_state("/master/joint_state", 0, list(range(7)), [0] * 7, [0] * 7,
-                            [0] * 7)
-        with pytest.raises(LogValidationError, match="violation_max: -1.0 < minimum 0"):
-            log.closure(0, -1.0)
-        with pytest.raises(LogValidationError, match=r"force\[0\]: expected number, got bool"):
-            log.wrench("/master/wrench_cmd", 0, [True, 0, 0], [0, 0, 0])
-    run = read_run(tmp_path / "a.mcap")
-    assert sum(run.counts.values()) == 0
-
-
-def test_non_strict_mode_validates_each_channel_s_first_message(tmp_path):
-    with RunLogger(tmp_path / "a.mcap") as log:
-        with pytest.raises(LogValidationError, match=r"position\[0\]"):
-            log.joint_state("/master/joint_state", 0, NAMES7, ["x"] + [0] * 6, [0] * 7, [0] * 7)
-        log.joint_state("/master/joint_state", 0, NAMES7, [0.0] * 7, [0] * 7, [0] * 7)
-        # later messages only get the cheap checks (lengths, names, JSON): documented
-        log.joint_state("/master/joint_state", 0, NAMES7, ["x"] + [0] * 6, [0] * 7, [0] * 7)
-        with pytest.raises(LogValidationError, match="expected 7"):
-            log.joint_state("/master/joint_state", 0, NAMES7, [0] * 6, [0] * 7, [0] * 7)
-        with pytest.raises(LogValidationError, match="not JSON-serialisable"):
-            log.joint_state("/master/joint_state", 0, NAMES7, [object()] * 7, [0] * 7,
-                            [0] * 7)
-
-
-def test_registered_topic_round_trip_and_checks(tmp_path):
-    schema = {"title": "twin.Gains", "type": "object",
-              "properties": {"kp": {"type": "array", "items": {"type": "number"},
-                                    "minItems": 2, "maxItems": 2},
-                             "mode": {"type": "string", "enum": ["pd", "off"]}},
-              "required": ["kp", "mode"], "additionalProperties": False}
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, strict=True) as log:
-        log.register("/controller/gains", schema, description="slave PD gains")
-        with pytest.raises(ValueError, match="already exists"):
-            log.register("/controller/gains", schema)
-        with pytest.raises(SchemaError, match="unsupported keyword"):
-            log.register("/x", {**schema, "title": "x", "oneOf": []})
-        log.message("/controller/gains", 0.0, {"kp": np.array([100.0, 20.0]), "mode": "pd"})
-        with pytest.raises(LogValidationError, match="'on' is not one of"):
-            log.message("/controller/gains", 0.1, {"kp": [1, 2], "mode": "on"})
-        with pytest.raises(LogValidationError, match=r"kp: expected 2 items, got 3"):
-            log.message("/controller/gains", 0.1, {"kp": [1, 2, 3], "mode": "pd"})
-    run = read_run(path)
-    assert run.messages("/controller/gains") == [(0.0, {"kp": [100.0, 20.0], "mode": "pd"})]
-    assert run.schema_names["/controller/gains"] == "twin.Gains"
-    assert run.channel_metadata["/controller/gains"]["description"] == "slave PD gains"
-    assert np.array_equal(run.series("/controller/gains")["kp"], [[100.0, 20.0]])
-
-
-def test_check_schema_rejects_what_the_validator_or_foxglove_cannot_handle():
-    ok = {"type": "object", "properties": {"a": {"type": "number"}}}
-    check_schema(ok)
-    bad = [
-        ({"type": "array", "items": {"type": "number"}}, "root schema must be an object"),
-        ({"type": "object", "properties": {"a": {"type": ["number", "null"]}}}, "single"),
-        ({"type": "object", "properties": {"a": {"anyOf": []}}}, "unsupported keyword"),
-        ({"type": "object"}, "needs 'properties'"),
-        ({"type": "object", "properties": {}, "required": ["a"]}, "not in 'properties'"),
-        ({"type": "object", "properties": {"a": {"type": "array"}}}, "needs 'items'"),
-        ({"type": "object", "properties": {"a": {"type": "array", "items": {"type": "number"},
-                                                 "minItems": 3, "maxItems": 2}}}, "minItems"),
-        ({"type": "object", "properties": {"a": {"type": "string", "minimum": 0}}}, "minimum"),
-        ({"type": "object", "properties": {}, "additionalProperties": {"type": "number"}},
-         "true or false"),
-    ]
-    for schema, message in bad:
-        with pytest.raises(SchemaError, match=message):
-            check_schema(schema)
-
-
-def test_validate_subset():
-    schema = TOPICS["/master/pose"].schema
-    good = pose_payload(1.0, "b", [0.0, 1, 2], [0, 0, 0, 1.0])
-    validate(good, schema)
-    with pytest.raises(LogValidationError, match=r"pose\.orientation: missing field\(s\) \['w'\]"):
-        validate({**good, "pose": {**good["pose"], "orientation": {"x": 0, "y": 0, "z": 0}}},
-                 schema)
-    with pytest.raises(LogValidationError, match=r"timestamp\.nsec: 1000000000 > maximum"):
-        validate({**good, "timestamp": {"sec": 0, "nsec": 10**9}}, schema)
-    with pytest.raises(LogValidationError, match=r"timestamp\.sec: expected integer"):
-        validate({**good, "timestamp": {"sec": 0.5, "nsec": 0}}, schema)
-    with pytest.raises(LogValidationError, match="frame_id: expected string, got null"):
-        validate({**good, "frame_id": None}, schema)
-    nulls = pose_payload(1.0, "b", [None, 1, 2], [0, 0, 0, 1.0])
-    with pytest.raises(LogValidationError, match=r"pose\.position\.x: expected number"):
-        validate(nulls, schema)
-    validate(nulls, schema, null_numbers=True)
-
-
-# ---------------------------------------------------------------------- non-finite values
-
-
-def test_non_finite_values_are_logged_as_null_with_one_event_per_stretch(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, strict=True) as log:
-        log.wrench("/slave/wrench", 0.000, [1.0, 2.0, 3.0], [0, 0, 0])
-        log.wrench("/slave/wrench", 0.001, [math.nan, 2.0, 3.0], [0, -math.inf, 0])
-        log.wrench("/slave/wrench", 0.002, np.array([math.nan, 2.0, 3.0]), [0, 0, 0])
-        log.wrench("/slave/wrench", 0.003, [1.0, 2.0, 3.0], [0, 0, 0])
-        log.wrench("/slave/wrench", 0.004, [1.0, math.inf, 3.0], [0, 0, 0])
-    run = read_run(path)
-    assert [p for _, p in run.messages("/slave/wrench")][1] == {
-        "force": [None, 2.0, 3.0], "torque": [0, None, 0]}
-    force = run.series("/slave/wrench")["force"]
-    assert np.isnan(force[1, 0]) and np.isnan(force[2, 0]) and force[3, 0] == 1.0
-    assert run.events() == [
-        (0.001, "warning", "/slave/wrench: non-finite value(s) logged as null from here on: "
-                           "force[0]=nan, torque[1]=-inf"),
-        (0.004, "warning", "/slave/wrench: non-finite value(s) logged as null from here on: "
-                           "force[1]=inf")]
-
-
-def test_non_finite_values_can_be_rejected(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, nonfinite="raise") as log:
-        with pytest.raises(ValueError, match=r"/master/pose: non-finite .* pose\.position\.y=nan"):
-            log.pose("/master/pose", 0, "b", (0, math.nan, 0), (0, 0, 0, 1))
-        log.pose("/master/pose", 0, "b", (0, 0, 0), (0, 0, 0, 1))
-    assert read_run(path).counts["/master/pose"] == 1
-
-
-# ---------------------------------------------------------------------- options
-
-
-def test_decimation_writes_every_nth_call(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, decimate={"/tf": 3, "/slave/pose": 2}) as log:
-        written = []
-        for k in range(10):
-            written.append(log.tf(k * 1e-3, [("a", "b", (k, 0, 0), (0, 0, 0, 1))]))
-            log.pose("/slave/pose", k * 1e-3, "b", (k, 0, 0), (0, 0, 0, 1))
-            log.closure(k * 1e-3, 0.0)
-        with pytest.raises(ValueError, match="/tf: time"):  # skipped calls are time-checked
-            log.tf(0.0, [])
-    assert written == [k % 3 == 0 for k in range(10)]
-    run = read_run(path)
-    assert [t for t, _ in run.messages("/tf")] == [0.0, 0.003, 0.006, 0.009]
-    assert run.series("/slave/pose")["pose.position"][:, 0].tolist() == [0, 2, 4, 6, 8]
-    assert run.counts["/closure"] == 10
-    with open(path, "rb") as f:  # the MCAP sequence number is the call index
-        seq = [m.sequence for _, c, m in make_reader(f).iter_messages(topics=["/tf"])]
-    assert seq == [0, 3, 6, 9]
-    with pytest.raises(ValueError, match="unknown topic"):
-        RunLogger(tmp_path / "b.mcap", decimate={"/tff": 2})
-    with pytest.raises(ValueError, match="never decimated"):
-        RunLogger(tmp_path / "b.mcap", decimate={"/events": 2})
-
-
-@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
-def test_compressions(tmp_path, compression):
-    path = tmp_path / "a.mcap"
-    exp = write_run(path, ticks=5, compression=compression)
-    with open(path, "rb") as f:
-        chunks = make_reader(f).get_summary().chunk_indexes
-    assert {c.compression for c in chunks} == {"" if compression == "none" else compression}
-    assert exact(read_run(path).messages("/master/motors")[4][1], exp["/master/motors"][4][1])
-
-
-def test_foxglove_log_mirror(tmp_path):
-    path = tmp_path / "a.mcap"
-    with RunLogger(path, foxglove_log=True) as log:
-        for level in ("debug", "info", "warning", "error"):
-            log.event(1.5, level, f"{level} text")
-    run = read_run(path)
-    assert run.schema_names["/log"] == "foxglove.Log"
-    assert [(p["level"], p["message"]) for _, p in run.messages("/log")] == [
-        (1, "debug text"), (2, "info text"), (3, "warning text"), (4, "error text")]
-    assert run.messages("/log")[0][1]["timestamp"] == {"sec": 1, "nsec": 500_000_000}
-
-
-def test_closed_logger_refuses_writes(tmp_path):
-    log = RunLogger(tmp_path / "a.mcap")
-    log.closure(0.0, 0.0)
-    log.close()
-    log.close()  # idempotent
-    assert log.closed and log.status == "completed"
-    with pytest.raises(RuntimeError, match="closed"):
-        log.closure(1.0, 0.0)
-    with pytest.raises(RuntimeError, match="closed"):
-        log.flush()
-
-
 def test_a_logger_dropped_without_close_finishes_its_file(tmp_path):
     path = tmp_path / "a.mcap"
     log = RunLogger(path)
-    log.closure(0.25, 0.0)
+    rows = golden_rows("idle")[:251]
+    for s in range(0, 251, 50):
+        log.write_block(rows[s:s + 50])
     with pytest.warns(ResourceWarning, match="was not closed"):
         del log
     run = read_run(path)
@@ -855,11 +651,138 @@ def test_a_logger_dropped_without_close_finishes_its_file(tmp_path):
     assert run.events()[-1][:2] == (0.25, "error")
 
 
-def test_twin_log_imports_no_simulator(tmp_path):
-    result = py("""
+# ---------------------------------------------------------------------- killed and cut runs
+
+
+@pytest.mark.parametrize("kill_after", [1, 7, 20])
+def test_a_killed_run_loses_at_most_the_last_block(tmp_path, kill_after):
+    """SIGKILL right after write_block returns: no handler runs.  Every block before the one
+    just handed over is on disk (write_block waited for it), that one maybe: with the loop's
+    50-row blocks at 1 kHz a kill loses at most 50 ms of handed-over rows (plus whatever the
+    loop had not handed over yet: its open block, another 50 ms at most)."""
+    path = tmp_path / "killed.mcap"
+    result = py(f"""
+        import os, signal
+        import numpy as np
+        from twin.log import RunLogger
+        from twin.log.golden import load_golden, rows_from_arrays
+        rows = rows_from_arrays(load_golden("free-motion-none"))
+        np.save({str(tmp_path / "rows.npy")!r}, rows)
+        log = RunLogger({str(path)!r}, metadata={{"seed": 9}})
+        log.event(0.0, "info", "started")
+        for k in range({kill_after}):
+            log.write_block(rows[50 * k:50 * k + 50])
+        os.kill(os.getpid(), signal.SIGKILL)
+    """, tmp_path)
+    assert result.returncode == -signal.SIGKILL, result.stderr
+    rows = np.load(tmp_path / "rows.npy")
+    run = read_run(path)
+    assert not run.complete and run.status == "unfinished" and run.error
+    assert "run_end" not in run.metadata and run.metadata["scenario"]["seed"] == 9
+    n = len(run.rows())
+    assert n in (50 * (kill_after - 1), 50 * kill_after)
+    assert np.array_equal(bits(run.rows()), bits(rows[:n]))
+    if n:
+        assert run.events() == [(0.0, "info", "started")]
+    # mcap's streaming reader yields the same complete chunks, then stops at the missing end
+    with open(path, "rb") as f, pytest.raises(Exception):  # noqa: B017
+        for _ in NonSeekingReader(f).iter_messages(log_time_order=False):
+            pass
+
+
+@pytest.fixture(scope="module")
+def full_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cut") / "full.mcap"
+    rows = golden_rows("contact")[:600]
+    write(path, rows, block=50, events=[(0.3, "warning", "contact")])
+    return path, rows
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=FIXTURE_OK)
+@given(cut=st.floats(0, 1))
+def test_a_file_cut_anywhere_reads_every_complete_block(tmp_path, full_log, cut):
+    full, rows = full_log
+    data = full.read_bytes()
+    n = int(cut * len(data))
+    part = tmp_path / "part.mcap"
+    part.write_bytes(data[:n])
+    try:
+        run = read_run(part)
+    except ValueError as e:  # cut before the layout and the scenario record are complete
+        assert "not an MCAP file" in str(e) or "log format" in str(e)
+        return
+    assert run.complete == (n == len(data))
+    got = run.rows()
+    assert len(got) % 50 == 0 and np.array_equal(bits(got), bits(rows[:len(got)]))
+    if run.complete:
+        assert len(got) == 600
+    if got.size:  # the scenario record is written before the first block
+        assert run.metadata["scenario"]["scenario"] == "test"
+    else:
+        assert run.metadata.get("scenario", {"scenario": "test"})["scenario"] == "test"
+
+
+def test_file_read_while_the_writer_is_open(tmp_path):
+    rows = golden_rows("idle")[:150]
+    with RunLogger(tmp_path / "a.mcap") as log:
+        log.write_block(rows[:100])
+        log.flush()
+        run = read_run(tmp_path / "a.mcap")
+        assert not run.complete and run.status == "unfinished" and len(run.rows()) == 100
+        log.write_block(rows[100:])
+    assert len(read_run(tmp_path / "a.mcap").rows()) == 150
+
+
+# ---------------------------------------------------------------------- other files
+
+
+def _format1_file(path: Path, with_scenario: bool = True) -> None:
+    """A log as format 1 wrote them: JSON channels, log_format "1" in scenario."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(library="twin.log 1; python mcap 1.6.0")
+        sid = w.register_schema("twin.Closure", "jsonschema", b'{"type":"object"}')
+        cid = w.register_channel("/closure", "json", sid)
+        if with_scenario:
+            w.add_metadata("scenario", {"log_format": '"1"', "scenario": "idle"})
+        w.add_message(cid, 0, b'{"violation_max":0.0}', 0)
+        w.finish()
+
+
+def test_a_format_1_log_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "old.mcap"
+    _format1_file(path)
+    with pytest.raises(LogFormatError) as info:
+        read_run(path)
+    msg = str(info.value)
+    assert "\n" not in msg and str(path) in msg
+    assert "log format 1" in msg and f"log format {LOG_FORMAT} only" in msg
+    _format1_file(path, with_scenario=False)
+    with pytest.raises(LogFormatError, match="log format 1"):
+        read_run(path)
+
+
+def test_reading_something_that_is_not_mcap_raises(tmp_path):
+    path = tmp_path / "x.mcap"
+    path.write_bytes(b"not an mcap file at all")
+    with pytest.raises(ValueError, match="not an MCAP file"):
+        read_run(path)
+    path.write_bytes(b"")
+    with pytest.raises(ValueError, match="not an MCAP file"):
+        read_run(path)
+
+
+def test_twin_log_imports_no_simulator_and_reading_no_compiler(tmp_path):
+    rows_path = tmp_path / "a.mcap"
+    write(rows_path, golden_rows("idle")[:60])
+    result = py(f"""
         import sys
         import twin.log
-        bad = [m for m in sys.modules if m.split(".")[0] in ("mujoco", "dm_control")
+        run = twin.log.read_run({str(rows_path)!r})
+        run.rows(), run.events()
+        bad = [m for m in sys.modules if m.split(".")[0] in ("mujoco", "dm_control", "numba")
                or m.startswith("twin.sim")]
         assert not bad, bad
     """, tmp_path)

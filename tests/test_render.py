@@ -146,3 +146,64 @@ def test_bad_input_exit_2(run_log, tmp_path, capsys, argv, word):
     if argv[2].endswith(".avi"):
         assert ".mp4, .gif, .png" in err
     assert not any(tmp_path.glob("a.*"))
+
+
+@pytest.fixture(scope="module")
+def golden_log(tmp_path_factory):
+    """A log format 2 file written from the contact golden's rows (no loop run)."""
+    import json
+
+    from twin import scenarios
+    from twin.log import RunLogger
+    from twin.log.golden import load_golden, rows_from_arrays
+
+    arrays = load_golden("contact")
+    params = scenarios.parameters("contact", ["duration=2.0", "approach=0.8", "hold=0.3"])
+    path = tmp_path_factory.mktemp("golden_render") / "contact.mcap"
+    rows = rows_from_arrays(arrays)
+    events = [tuple(e) for e in json.loads(str(arrays["events"]))]
+    with RunLogger(path, {"scenario": "contact", "seed": 0, "parameters": params}) as log:
+        for s in range(0, len(rows), 50):
+            b = rows[s:s + 50]
+            log.write_block(b, [e for e in events if b[0, 0] <= e[0] <= b[-1, 0]])
+    return path
+
+
+def test_replay_of_a_format_2_log_sets_the_logged_state(golden_log):
+    """Every logged row is there (1 kHz) and the replayed scene is the logged one."""
+    from twin.log import read_run
+    from twin.log.golden import load_golden
+
+    golden = load_golden("contact")
+    rp = Replay(golden_log)
+    assert rp.parameters["table_height"] == pytest.approx(
+        read_run(golden_log).metadata["scenario"]["parameters"]["table_height"])
+    np.testing.assert_array_equal(rp._qs, golden["/slave/joint_state|position"])
+    np.testing.assert_array_equal(rp._qm, golden["/master/joint_state|position"])
+    im, js = rp.apply(rp.t_end)
+    assert js == len(golden["/slave/joint_state|t"]) - 1
+    np.testing.assert_array_equal(rp.scene.slave.joint_angles(),
+                                  golden["/slave/joint_state|position"][-1])
+    tool = rp.scene.slave.tool_pose()[:3, 3]
+    np.testing.assert_allclose(tool, golden["/slave/pose|pose.position"][-1], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(rp.scene.master.motor_angles(),
+                                  golden["/master/joint_state|position"][im])
+
+
+def test_format_1_log_is_refused_in_one_line(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    old = tmp_path / "old.mcap"
+    with open(old, "wb") as f:  # what log format 1 wrote: JSON channels, log_format "1"
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("twin.Closure", "jsonschema", b'{"type":"object"}')
+        cid = w.register_channel("/closure", "json", sid)
+        w.add_metadata("scenario", {"log_format": '"1"', "scenario": "idle"})
+        w.add_message(cid, 0, b'{"violation_max":0.0}', 0)
+        w.finish()
+    assert render_cli.main([str(old), "--out", str(tmp_path / "a.png"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("twin render: RUN:")
+    assert "log format 1" in err and "log format 2 only" in err
+    assert not (tmp_path / "a.png").exists()

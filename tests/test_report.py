@@ -174,3 +174,78 @@ def test_cli_out_is_required(free_log, capsys):
     with pytest.raises(SystemExit) as exc:
         _cli(["report", str(free_log)])
     assert exc.value.code == 2
+
+
+# ---------------------------------------------------------------------- log format 2 input
+
+#: The golden logs' scenarios and overrides (tests/golden/record.py).
+GOLDEN_CASES = {
+    "free-motion-none": ("free-motion", ["duration=2.0"]),
+    "force-feedback": ("force-feedback", ["duration=2.0", "ramp=0.3", "hold=0.2", "rest=0.1"]),
+    "contact": ("contact", ["duration=2.0", "approach=0.8", "hold=0.3"]),
+}
+
+
+class _ArrayRun:
+    """What the report reads of a run, straight from a golden's arrays (no log file)."""
+
+    def __init__(self, arrays, meta):
+        self._a = arrays
+        self.topics = sorted({k.split("|")[0] for k in arrays if "|" in k} - {"/tf"})
+        self.metadata = {"scenario": meta, "run_end": {"status": "completed"}}
+        self.status, self.complete = "completed", True
+        t = arrays["/master/joint_state|t"]
+        self.t_start, self.t_end = float(t[0]), float(t[-1])
+
+    def series(self, topic):
+        return {k.split("|")[1]: v for k, v in self._a.items() if k.startswith(topic + "|")}
+
+    def events(self):
+        return [tuple(e) for e in json.loads(str(self._a["events"]))]
+
+
+@pytest.mark.parametrize("case", list(GOLDEN_CASES))
+def test_metrics_of_a_format_2_log_are_those_of_the_rows_it_holds(case, tmp_path):
+    """The report reads the tick blocks through read_run: the metrics of a log written from a
+    golden's rows are exactly the metrics computed from the golden's arrays themselves."""
+    import numpy as np
+
+    from twin.log import RunLogger
+    from twin.log.golden import load_golden, rows_from_arrays
+    from twin.report import metrics
+
+    name, sets = GOLDEN_CASES[case]
+    arrays = load_golden(case)
+    meta = {"scenario": name, "seed": 0, "parameters": scenarios.parameters(name, sets)}
+    rows = rows_from_arrays(arrays)
+    events = [tuple(e) for e in json.loads(str(arrays["events"]))]
+    path = tmp_path / f"{case}.mcap"
+    with RunLogger(path, meta) as log:
+        for s in range(0, len(rows), 50):
+            b = rows[s:s + 50]
+            log.write_block(b, [e for e in events if b[0, 0] <= e[0] <= b[-1, 0]])
+    got = build_report(path, tmp_path / "report")
+    assert got.pop("source") == str(path)
+    want, _ = metrics.compute(_ArrayRun(arrays, meta))
+    assert json.loads(json.dumps(got)) == json.loads(json.dumps(want, allow_nan=False))
+    assert got["complete"] and got["status"] == "completed"
+    assert np.isfinite(got["closure_violation_max_m"])
+
+
+def test_cli_refuses_a_format_1_log_in_one_line(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    old = tmp_path / "old.mcap"
+    with open(old, "wb") as f:  # what log format 1 wrote: JSON channels, log_format "1"
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("twin.Closure", "jsonschema", b'{"type":"object"}')
+        cid = w.register_channel("/closure", "json", sid)
+        w.add_metadata("scenario", {"log_format": '"1"', "scenario": "idle"})
+        w.add_message(cid, 0, b'{"violation_max":0.0}', 0)
+        w.finish()
+    assert _cli(["report", str(old), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("twin report: RUN:")
+    assert str(old) in err and "log format 1" in err and "log format 2 only" in err
+    assert not (tmp_path / "r" / "report.html").exists()

@@ -1,47 +1,50 @@
-"""MCAP run logs of the twin: ``RunLogger`` writes one ``.mcap`` file per run, ``read_run``
-reads it back (also when the run was killed).  Layout and guarantees: docs/logging.md.
+"""MCAP run logs of the twin (log format 2): ``RunLogger`` writes one ``.mcap`` file per run
+from blocks of tick rows, ``read_run`` reads it back (also when the run was killed).  Format,
+Foxglove topics and guarantees: docs/logging.md.
 
-    from twin.log import RunLogger, read_run, TOPICS
+    from twin.log import RunLogger, read_run, TELEOP_LAYOUT
     with RunLogger("runs/a.mcap", metadata={"scenario": "free", "seed": 1}) as log:
-        log.pose("/master/pose", t, "master_base", p, q_xyzw)
+        log.write_block(rows)                    # (n, TELEOP_LAYOUT.width) float64
     run = read_run("runs/a.mcap")
-    run.series("/master/pose")["pose.position"]     # (N, 3)
+    run.series("/slave/pose")["pose.position"]   # (N, 3), every row
 
 This package imports neither mujoco nor the simulator.
 """
 
 from .reader import Run, read_run
 from .schemas import (
+    EVENTS_TOPIC,
     FOXGLOVE_LOG_LEVELS,
-    FOXGLOVE_LOG_TOPIC,
     LEVELS,
     LOG_FORMAT,
-    TOPICS,
+    TF_TOPIC,
+    TICKS_TOPIC,
+    LogFormatError,
     LogValidationError,
-    SchemaError,
-    TopicSpec,
-    check_schema,
     decode_metadata_value,
     encode_metadata_value,
-    validate,
 )
+from .ticks import MASTER_JOINTS, SLAVE_JOINTS, TELEOP_LAYOUT, TickLayout, TopicLayout
 from .writer import RunLogger, library_versions
 
 __all__ = [
+    "EVENTS_TOPIC",
     "FOXGLOVE_LOG_LEVELS",
-    "FOXGLOVE_LOG_TOPIC",
     "LEVELS",
     "LOG_FORMAT",
-    "TOPICS",
+    "MASTER_JOINTS",
+    "SLAVE_JOINTS",
+    "TELEOP_LAYOUT",
+    "TF_TOPIC",
+    "TICKS_TOPIC",
+    "LogFormatError",
     "LogValidationError",
     "Run",
     "RunLogger",
-    "SchemaError",
-    "TopicSpec",
-    "check_schema",
+    "TickLayout",
+    "TopicLayout",
     "decode_metadata_value",
     "encode_metadata_value",
     "library_versions",
     "read_run",
-    "validate",
 ]

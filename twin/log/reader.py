@@ -1,22 +1,32 @@
-"""``read_run``: a run log back as Python values and numpy arrays.
+"""``read_run``: a run log (format 2) back as numpy arrays, also when the run was killed.
 
-The file is read linearly with ``mcap.stream_reader.StreamReader``, never through the summary
-section, so a file whose writer was killed (no summary, no footer, maybe half a chunk at the
-end) reads the same way as a finished one: every complete chunk and every metadata record
-before the cut is recovered, and ``Run.complete`` is False.  Chunks are CRC-checked.
+The file is read front to back (``twin.log.mcapfile.scan``), never through its summary, so a
+file whose writer was killed reads the same way as a finished one: every complete chunk and
+metadata record before the cut is recovered, and ``Run.complete`` is False.  The tick blocks
+are decoded in file order on first use (``twin.log.codec``); the layout of their rows comes
+from the ``/ticks`` channel's metadata, so the reader needs nothing but the file.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .schemas import decode_metadata_value
+from .codec import BlockDecoder, CodecError
+from .fox import decode_log
+from .mcapfile import scan
+from .schemas import (
+    EVENTS_TOPIC,
+    LOG_FORMAT,
+    TF_TOPIC,
+    TICKS_ENCODING,
+    TICKS_TOPIC,
+    LogFormatError,
+    decode_metadata_value,
+)
+from .ticks import TickLayout
 
 __all__ = ["Run", "read_run"]
 
@@ -31,270 +41,211 @@ class Run:
         library: the writer's library string (MCAP header).
         metadata: ``{record name: {key: value}}``, values JSON-decoded (``scenario``,
             ``run_end``, and any others).
-        topics: the channel topics, in channel order.
-        schemas: ``{topic: JSON Schema (dict)}``; ``schema_names``: ``{topic: name}``.
-        channel_metadata: ``{topic: {key: str}}`` (description, frame, units).
-        counts: ``{topic: number of messages recovered}``.
-        complete: the file was finished (summary, footer and closing magic are present).
-        error: why reading stopped before the end of a file that is not complete (None if it
-            is complete), e.g. ``"EndOfFile"`` for a file cut inside a record.
+        layout: the :class:`~twin.log.ticks.TickLayout` of the rows.
+        topics: the logical topics of the layout, then ``/tf`` and ``/events``.
+        channels: ``{MCAP topic: schema name}`` of every channel in the file (``/ticks`` has
+            none: ``""``).
+        channel_metadata: ``{MCAP topic: {key: str}}``.
+        frames: ``{"static_frames": [...], "tf_frames": [...]}`` as given to the writer.
+        complete: the file was finished (summary, footer and closing magic present).
+        error: why reading stopped before the end of a file that is not complete, e.g.
+            ``"EndOfFile: ..."`` for a file cut inside a record (None if complete).
         status: ``run_end``'s status (``completed``, ``interrupted``, ``error``), or
             ``"unfinished"`` when there is no ``run_end`` record (the writer was killed).
-        t_start, t_end: first and last log time (s), None without messages.
+        blocks: tick blocks recovered.
     """
 
     def __init__(self, path: Path):
         self.path = path
         self.library = ""
         self.metadata: dict[str, dict[str, Any]] = {}
+        self.layout: TickLayout | None = None
         self.topics: list[str] = []
-        self.schemas: dict[str, dict] = {}
-        self.schema_names: dict[str, str] = {}
+        self.channels: dict[str, str] = {}
         self.channel_metadata: dict[str, dict[str, str]] = {}
-        self.counts: dict[str, int] = {}
+        self.frames: dict[str, list] = {"static_frames": [], "tf_frames": []}
         self.complete = False
         self.error: str | None = None
-        self.t_start: float | None = None
-        self.t_end: float | None = None
-        self._raw: dict[str, list[tuple[int, bytes]]] = {}
-        self._decoded: dict[str, list[tuple[float, Any]]] = {}
+        self._payloads: list[tuple[int, bytes]] = []
+        self._events: list[tuple[float, str, str]] = []
+        self._rows: np.ndarray | None = None
 
     @property
     def status(self) -> str:
         return str(self.metadata.get("run_end", {}).get("status", "unfinished"))
 
+    @property
+    def blocks(self) -> int:
+        return len(self._payloads)
+
     def __repr__(self) -> str:
-        n = sum(self.counts.values())
         return (f"Run({str(self.path)!r}, status={self.status!r}, complete={self.complete}, "
-                f"{n} messages on {len(self.topics)} topics, t = {self.t_start}..{self.t_end} s)")
+                f"{self.blocks} blocks, t = {self.t_start}..{self.t_end} s)")
 
-    # ------------------------------------------------------------------ messages
+    # ------------------------------------------------------------------ rows
 
-    def load(self, *topics: str) -> None:
-        """Read the messages of ``topics`` (one pass over the file for all of them)."""
-        missing = [t for t in topics if t not in self._raw]
-        for t in missing:
-            self._check_topic(t)
-        if missing:
-            _scan(self.path, set(missing), self, update=False)
+    def rows(self) -> np.ndarray:
+        """Every recovered row, ``(N, layout.width)`` float64, bit-identical to what was
+        written (decoded on first use; read-only)."""
+        if self._rows is None:
+            self._rows = self._decode()
+        return self._rows
 
-    def raw(self, topic: str) -> list[tuple[int, bytes]]:
-        """``[(log time in ns, payload bytes), ...]`` in log-time order."""
-        self._check_topic(topic)
-        if topic not in self._raw:
-            self.load(topic)
-        return self._raw[topic]
+    def _decode(self) -> np.ndarray:
+        width = self.layout.width
+        dec = BlockDecoder(width)
+        out = []
+        for i, (_, payload) in enumerate(self._payloads):
+            try:
+                out.append(dec.decode(payload))
+            except CodecError as e:  # the blocks after a bad one cannot be decoded
+                self.error = f"tick block {i}: {e}"
+                self.complete = False
+                break
+        rows = np.concatenate(out) if out else np.empty((0, width))
+        rows.flags.writeable = False
+        return rows
 
-    def messages(self, topic: str) -> list[tuple[float, Any]]:
-        """``[(t in s, payload), ...]``: payloads JSON-decoded (a non-finite number that was
-        logged as null is None); t = log time / 1e9."""
-        if topic not in self._decoded:
-            self._decoded[topic] = [(ns / _NS, json.loads(data)) for ns, data in self.raw(topic)]
-        return self._decoded[topic]
+    @property
+    def t_start(self) -> float | None:
+        r = self.rows()
+        return float(r[0, 0]) if len(r) else None
+
+    @property
+    def t_end(self) -> float | None:
+        r = self.rows()
+        return float(r[-1, 0]) if len(r) else None
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Rows per logical topic (every topic has every row)."""
+        n = len(self.rows())
+        return {tl.topic: n for tl in self.layout.topics}
 
     def series(self, topic: str) -> dict[str, np.ndarray]:
-        """``{"t": (N,) s, field: stacked values}`` for the numeric fields of ``topic``.
-
-        Nested fields get dotted names (``pose.position``); an object with exactly the keys
-        x, y, z (and w) is one (N, 3) / (N, 4) column in x, y, z, w order; arrays of numbers
-        are (N, k) columns; strings and arrays of objects are left out (see
-        :meth:`messages`, :meth:`tf_series`, :meth:`events`).  Integer fields stay int64;
-        a None (a non-finite value logged as null) makes its column float with NaN.
-        """
-        if self.schema_names.get(topic) == "foxglove.FrameTransforms":
-            raise ValueError(f"{topic}: transforms vary per message; use "
-                             f"tf_series(parent, child)")
-        msgs = self.messages(topic)
-        out: dict[str, Any] = {"t": np.array([t for t, _ in msgs], dtype=float)}
-        if not msgs:
-            return out
-        columns: dict[str, list] = {}
-        for i, (_, payload) in enumerate(msgs):
-            flat: dict[str, Any] = {}
-            _flatten(payload, "", flat)
-            if i == 0:
-                if "t" in flat:
-                    raise ValueError(f"{topic}: a field named 't' clashes with the time column")
-                columns = {key: [value] for key, value in flat.items()}
-            elif flat.keys() != columns.keys():
-                raise ValueError(f"{topic}: message {i} has numeric fields {sorted(flat)}, "
-                                 f"the first one {sorted(columns)}")
-            else:
-                for key, value in flat.items():
-                    columns[key].append(value)
-        schema = self.schemas.get(topic, {})
-        for key, values in columns.items():
-            out[key] = _stack(topic, key, values, _leaf_type(schema, key))
+        """``{"t": (N,) s, field: (N, width)}`` of a topic of the layout, at the full rate:
+        every row, bit-identical to what was written.  Fields of width 1 are (N,); integer
+        fields (``counts``) are int64."""
+        try:
+            tl = self.layout.topic(topic)
+        except KeyError:
+            raise KeyError(f"no topic {topic!r} in {self.path}; topics: {self.topics}") \
+                from None
+        rows = self.rows()
+        out = {"t": rows[:, 0].copy()}
+        for name, width in tl.fields:
+            c = self.layout.column(topic, name)
+            v = rows[:, c] if width == 1 else rows[:, c:c + width]
+            if name in tl.integer and np.isfinite(v).all():
+                v = v.astype(np.int64)
+            out[name] = np.array(v)
         return out
+
+    def published(self) -> np.ndarray:
+        """Indices of the rows published on the Foxglove-facing topics (``/tf``, the poses,
+        ...): the first row of each 1/``foxglove_rate`` interval, the writer's rule."""
+        t = self.rows()[:, 0]
+        rate = float(self.channel_metadata.get(TICKS_TOPIC, {}).get("foxglove_rate", "0"))
+        if not rate or not len(t):
+            return np.zeros(0, dtype=np.intp)
+        k = np.floor(t * rate + 1e-6).astype(np.int64)
+        return np.flatnonzero(k > np.concatenate(([-1], k[:-1])))
 
     def tf_series(self, parent: str, child: str) -> dict[str, np.ndarray]:
         """``{"t": (N,), "translation": (N, 3), "rotation": (N, 4) x, y, z, w}`` of the
-        transform parent -> child on ``/tf`` (N: the messages that contain it)."""
-        t, tr, rot = [], [], []
-        for ts, payload in self.messages("/tf"):
-            for item in payload["transforms"]:
-                if item["parent_frame_id"] == parent and item["child_frame_id"] == child:
-                    v, q = item["translation"], item["rotation"]
-                    t.append(ts)
-                    tr.append([v["x"], v["y"], v["z"]])
-                    rot.append([q["x"], q["y"], q["z"], q["w"]])
-        return {"t": np.array(t, dtype=float),
-                "translation": np.array(tr, dtype=float).reshape(-1, 3),
-                "rotation": np.array(rot, dtype=float).reshape(-1, 4)}
+        transform parent -> child on ``/tf`` (N: its messages; a static frame is on every
+        one, a dynamic one is the row's pose).  Every row of a dynamic frame:
+        ``series(topic)`` of its pose topic."""
+        if TF_TOPIC not in self.channels:
+            raise KeyError(f"no {TF_TOPIC} in {self.path} (written with foxglove_rate 0 or "
+                           f"no frames); a dynamic frame's pose topic has every row")
+        rows = self.rows()[self.published()]
+        t = rows[:, 0].copy()
+        for p, c, tr, q in self.frames.get("static_frames", []):
+            if (p, c) == (parent, child):
+                return {"t": t, "translation": np.tile(np.asarray(tr, float), (len(t), 1)),
+                        "rotation": np.tile(np.asarray(q, float), (len(t), 1))}
+        for p, c, topic in self.frames.get("tf_frames", []):
+            if (p, c) == (parent, child):
+                col = self.layout.column(topic, "pose.position")
+                return {"t": t, "translation": np.array(rows[:, col:col + 3]),
+                        "rotation": np.array(rows[:, col + 3:col + 7])}
+        known = [tuple(f[:2]) for k in ("static_frames", "tf_frames") for f in self.frames[k]]
+        raise KeyError(f"no transform {parent} -> {child} in {self.path}; known: {known}")
 
     def events(self) -> list[tuple[float, str, str]]:
-        """``[(t in s, level, text), ...]`` from ``/events``."""
-        return [(t, p["level"], p["text"]) for t, p in self.messages("/events")]
+        """``[(t in s, level, text), ...]`` from ``/events``, in time order (file order among
+        equal times)."""
+        return list(self._events)
 
-    def _check_topic(self, topic: str) -> None:
-        if topic not in self.schemas:
-            raise KeyError(f"no topic {topic!r} in {self.path}; topics: {self.topics}")
+    def raw(self, topic: str) -> list[tuple[int, bytes]]:
+        """``[(log time in ns, payload bytes), ...]`` of an MCAP channel, in file order (for
+        the Foxglove-facing topics: protobuf of the schema in ``channels[topic]``); another
+        pass over the file."""
+        if topic not in self.channels:
+            raise KeyError(f"no channel {topic!r} in {self.path}; channels: "
+                           f"{list(self.channels)}")
+        s = scan(self.path, want=lambda ch: ch.topic == topic)
+        return [m for msgs in s.messages.values() for m in msgs]
 
 
 def read_run(path, topics=None) -> Run:
-    """Read a run log written by ``RunLogger``, finished or not.
+    """Read a run log written by ``RunLogger`` (log format 2), finished or not.
 
-    ``topics``: the topics whose messages are read now (None: all of them); the others are
-    read on first use, with another pass over the file.  Raises ValueError if the file does
-    not start with an MCAP header.
+    Args:
+        path: the ``.mcap`` file.
+        topics: accepted for compatibility with format 1 and ignored: the rows of every
+            topic are decoded together, on first use.
+
+    Raises:
+        LogFormatError (a ValueError): the file is a run log of another format, or has no
+            tick channel (one line naming the file, the format found and the one read).
+        ValueError: the file does not start with the MCAP magic.
     """
     run = Run(Path(path))
-    _scan(run.path, None if topics is None else set(topics), run, update=True)
+    found: dict[str, str] = {}
+
+    def on_metadata(name, values):
+        if name == "scenario":
+            fmt = decode_metadata_value(values.get("log_format", '"?"'))
+            found["format"] = str(fmt)
+            if str(fmt) != LOG_FORMAT:
+                raise LogFormatError(_format_message(run.path, fmt))
+
+    s = scan(run.path, want=lambda ch: ch.topic in (TICKS_TOPIC, EVENTS_TOPIC),
+             on_metadata=on_metadata)
+    run.library = s.library
+    run.complete = s.complete
+    run.error = s.error
+    for name, values in s.metadata:
+        run.metadata[name] = {k: decode_metadata_value(v) for k, v in values.items()}
+    ticks = next((ch for ch in s.channels.values() if ch.topic == TICKS_TOPIC), None)
+    if ticks is None or ticks.message_encoding != TICKS_ENCODING or "layout" not in ticks.metadata:
+        fmt = found.get("format")
+        if fmt is None and any(ch.message_encoding == "json" for ch in s.channels.values()):
+            fmt = "1"  # format 1 wrote JSON channels; its scenario record may be missing
+        raise LogFormatError(_format_message(run.path, fmt))
+    run.layout = TickLayout.from_json(ticks.metadata["layout"])
+    frames = decode_metadata_value(ticks.metadata.get("frames", "{}"))
+    run.frames = {"static_frames": frames.get("static_frames", []),
+                  "tf_frames": frames.get("tf_frames", [])}
+    for ch in s.channels.values():
+        run.channels[ch.topic] = ch.schema_name
+        run.channel_metadata[ch.topic] = dict(ch.metadata)
+    run.topics = [tl.topic for tl in run.layout.topics] + [TF_TOPIC, EVENTS_TOPIC]
+    run._payloads = s.messages.get(ticks.id, [])
+    events = []
+    for ch in s.channels.values():
+        if ch.topic == EVENTS_TOPIC:
+            for i, (_, data) in enumerate(s.messages.get(ch.id, [])):
+                t_ns, level, text = decode_log(data)
+                events.append((t_ns, i, level, text))
+    events.sort()
+    run._events = [(t_ns / _NS, level, text) for t_ns, _, level, text in events]
     return run
 
 
-# ---------------------------------------------------------------------- scanning
-
-
-def _scan(path: Path, want: set[str] | None, run: Run, update: bool) -> None:
-    """One linear pass: fill ``run`` (channels, metadata, counts when ``update``) and the raw
-    messages of the ``want`` topics (all if None)."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    raw: dict[str, list[tuple[int, bytes]]] = {}
-    counts: dict[str, int] = {}
-    t_min = t_max = None
-    footer = False
-    error = None
-    header = None
-    with open(path, "rb") as f:
-        records = StreamReader(f, emit_chunks=True).records
-        while True:
-            try:
-                record = next(records)
-                inner = (breakup_chunk(record, validate_crc=True)
-                         if isinstance(record, Chunk) else (record,))
-            except StopIteration:
-                break
-            except Exception as e:  # a truncated or corrupt tail ends the readable part
-                error = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-                break
-            for rec in inner:
-                if isinstance(rec, Message):
-                    channel = channels.get(rec.channel_id)
-                    if channel is None:
-                        continue
-                    topic = channel.topic
-                    counts[topic] = counts.get(topic, 0) + 1
-                    if want is None or topic in want:
-                        raw[topic].append((rec.log_time, rec.data))
-                    if t_min is None or rec.log_time < t_min:
-                        t_min = rec.log_time
-                    if t_max is None or rec.log_time > t_max:
-                        t_max = rec.log_time
-                elif isinstance(rec, Channel):
-                    if rec.id not in channels:
-                        channels[rec.id] = rec
-                        if want is None or rec.topic in want:
-                            raw.setdefault(rec.topic, [])
-                elif isinstance(rec, Schema):
-                    schemas.setdefault(rec.id, rec)
-                elif isinstance(rec, Metadata) and update:
-                    run.metadata[rec.name] = {k: decode_metadata_value(v)
-                                              for k, v in rec.metadata.items()}
-                elif isinstance(rec, Header):
-                    header = rec
-                elif isinstance(rec, Footer):
-                    footer = True
-    if header is None:
-        raise ValueError(f"{path}: not an MCAP file ({error or 'no header'})")
-    for topic, msgs in raw.items():
-        if any(msgs[i][0] > msgs[i + 1][0] for i in range(len(msgs) - 1)):
-            msgs.sort(key=lambda m: m[0])  # stable: file order among equal times
-        run._raw[topic] = msgs
-    if not update:
-        return
-    run.library = header.library
-    run.complete = footer and error is None
-    run.error = None if run.complete else (error or "no footer")
-    for channel in channels.values():
-        run.topics.append(channel.topic)
-        run.channel_metadata[channel.topic] = dict(channel.metadata)
-        schema = schemas.get(channel.schema_id)
-        if schema is not None:
-            run.schema_names[channel.topic] = schema.name
-            run.schemas[channel.topic] = json.loads(schema.data) if schema.data else {}
-        else:
-            run.schemas[channel.topic] = {}
-        run.counts[channel.topic] = counts.get(channel.topic, 0)
-    run.t_start = None if t_min is None else t_min / _NS
-    run.t_end = None if t_max is None else t_max / _NS
-
-
-# ---------------------------------------------------------------------- series helpers
-
-
-def _is_number(v: Any) -> bool:
-    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
-
-
-_XYZ = frozenset("xyz")
-_XYZW = frozenset("xyzw")
-
-
-def _flatten(obj: Any, prefix: str, out: dict[str, Any]) -> None:
-    if isinstance(obj, dict):
-        keys = obj.keys()
-        if (keys == _XYZ or keys == _XYZW) and all(_is_number(v) for v in obj.values()):
-            out[prefix] = [obj[k] for k in ("xyzw" if len(keys) == 4 else "xyz")]
-            return
-        for key, value in obj.items():
-            _flatten(value, f"{prefix}.{key}" if prefix else key, out)
-    elif isinstance(obj, list):
-        if all(_is_number(v) for v in obj):
-            out[prefix] = obj
-    elif _is_number(obj):
-        out[prefix] = obj
-
-
-def _leaf_type(schema: dict, key: str) -> str | None:
-    """The JSON type of the numbers at dotted path ``key`` of ``schema`` (None: unknown)."""
-    node = schema
-    for part in key.split("."):
-        while node.get("type") == "array":
-            node = node.get("items", {})
-        node = node.get("properties", {}).get(part)
-        if node is None:
-            return None
-    while node.get("type") == "array":
-        node = node.get("items", {})
-    if node.get("type") == "object":  # an x, y, z(, w) vector
-        node = node.get("properties", {}).get("x", {})
-    typ = node.get("type")
-    return typ if typ in ("number", "integer") else None
-
-
-def _stack(topic: str, key: str, values: list, typ: str | None) -> np.ndarray:
-    """Stack ``values``: float64 for "number" fields, int64 for "integer" ones (float64 with
-    NaN if a value is None), inferred without a schema."""
-    try:
-        if typ == "number":
-            return np.array(values, dtype=float)
-        arr = np.array(values)
-        if arr.dtype == object or arr.dtype.kind not in "iuf":
-            arr = np.array(values, dtype=float)
-    except (ValueError, TypeError) as e:
-        raise ValueError(f"{topic}: field {key!r} cannot be stacked ({e})") from None
-    if arr.dtype.kind in "iu":
-        arr = arr.astype(np.int64, copy=False)
-    return arr
+def _format_message(path: Path, found) -> str:
+    what = f"log format {found}" if found is not None else "no log format (not a twin run log)"
+    return (f"{path}: {what}; this version of twin reads log format {LOG_FORMAT} only "
+            f"(re-run the scenario to get a new log)")

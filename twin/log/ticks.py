@@ -7,10 +7,13 @@ of the JSON logs before log format 2, e.g. ``/slave/pose``) is a list of fields,
 a run of columns.  Every value in a row describes the state at the row's time ``t``.
 
 Integer fields (encoder counts) are stored as float64: exact for |n| < 2**53.
+
+A layout is stored in every log (``TickLayout.to_dict``), so a log describes its own rows.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
 __all__ = ["TopicLayout", "TickLayout", "TELEOP_LAYOUT", "MASTER_JOINTS", "SLAVE_JOINTS"]
@@ -33,6 +36,10 @@ class TopicLayout:
         names: joint names of a ``joint_state`` topic.
         integer: fields that hold whole numbers.
         description: one line for the channel metadata.
+        integrates: ``(field, rate)`` pairs of fields of this topic such that
+            ``field[k] == field[k-1] + dt * rate[k]`` exactly (semi-implicit Euler, as MuJoCo
+            integrates joint positions); the log codec uses it as a predictor (a hint only:
+            a pair that does not hold costs size, never correctness).
     """
 
     topic: str
@@ -42,6 +49,7 @@ class TopicLayout:
     names: tuple[str, ...] = ()
     integer: tuple[str, ...] = ()
     description: str = ""
+    integrates: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,38 @@ class TickLayout:
         raise KeyError(f"{topic} is not in the tick layout; known: "
                        f"{[tl.topic for tl in self.topics]}")
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (what a log stores; :meth:`from_dict` rebuilds it)."""
+        return {"width": self.width, "topics": [
+            {"topic": tl.topic, "kind": tl.kind, "fields": [list(f) for f in tl.fields],
+             "frame": tl.frame, "names": list(tl.names), "integer": list(tl.integer),
+             "description": tl.description, "integrates": [list(p) for p in tl.integrates]}
+            for tl in self.topics]}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TickLayout:
+        """The layout described by ``d`` (from :meth:`to_dict`); ValueError if inconsistent."""
+        try:
+            layout = cls(tuple(
+                TopicLayout(t["topic"], t["kind"], tuple((str(n), int(w)) for n, w in t["fields"]),
+                            t.get("frame", ""), tuple(t.get("names", ())),
+                            tuple(t.get("integer", ())), t.get("description", ""),
+                            tuple((str(a), str(b)) for a, b in t.get("integrates", ())))
+                for t in d["topics"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"malformed tick layout: {e!r}") from None
+        if "width" in d and d["width"] != layout.width:
+            raise ValueError(f"malformed tick layout: width {d['width']} but the fields add "
+                             f"up to {layout.width}")
+        return layout
+
+    @classmethod
+    def from_json(cls, text: str) -> TickLayout:
+        return cls.from_dict(json.loads(text))
+
 
 def _pose(topic, frame, description):
     return TopicLayout(topic, "pose", (("pose.position", 3), ("pose.orientation", 4)), frame,
@@ -87,7 +127,7 @@ TELEOP_LAYOUT = TickLayout((
     TopicLayout("/master/joint_state", "joint_state",
                 (("position", 7), ("velocity", 7), ("effort", 7)), names=MASTER_JOINTS,
                 description="master motor angles A1..A7 (rad), rates (rad/s), motor torques "
-                            "applied (N m)"),
+                            "applied (N m)", integrates=(("position", "velocity"),)),
     TopicLayout("/master/motors", "motors", (("current", 7), ("voltage", 7), ("counts", 7)),
                 names=MASTER_JOINTS, integer=("counts",),
                 description="drive currents delivered (A), command voltages signed by the "
@@ -100,7 +140,8 @@ TELEOP_LAYOUT = TickLayout((
     _pose("/slave/pose", "slave_base", "simulated tool pose T_0_6"),
     TopicLayout("/slave/joint_state", "joint_state",
                 (("position", 6), ("velocity", 6), ("effort", 6)), names=SLAVE_JOINTS,
-                description="slave joint angles (rad), rates (rad/s), torques commanded (N m)"),
+                description="slave joint angles (rad), rates (rad/s), torques commanded (N m)",
+                integrates=(("position", "velocity"),)),
     TopicLayout("/slave/wrench", "wrench", (("force", 3), ("torque", 3)), "ft_sensor",
                 description="F/T sensor reading, tared, sensor frame (N, N m)"),
     TopicLayout("/closure", "scalar", (("violation_max", 1),),

@@ -1,0 +1,360 @@
+"""Compiled kernels of the log writer (numba, ``nogil``): the writer thread's work per block
+runs here without the GIL, so the loop's thread is not held up by it.
+
+* :func:`costs` and :func:`integral_costs` rank the predictors of ``twin.log.codec`` (bit
+  lengths of residuals);
+* :func:`encode_block` writes a tick block: header, column table and byte planes of the
+  residuals of the chosen predictors (:func:`residual_planes`);
+* :func:`block_records` writes the MCAP Message records of a block's chunk: the ``/ticks``
+  block, then for each published row its Foxglove-facing protobuf messages (templates of
+  ``twin.log.fox`` with the row's doubles and timestamp filled in);
+* :func:`message_indexes` writes the chunk's MessageIndex records.
+
+All arithmetic on bit patterns is uint64 with explicit ``np.uint64`` constants: numba turns a
+mix of uint64 and int64 into float64.  The decoder (``codec.BlockDecoder``) is plain numpy,
+an independent implementation, and the tests check the round trip bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin._jit import njit
+
+RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG = range(7)
+HISTORY = 3
+_SIGN = np.uint64(1 << 63)
+_ZERO = np.uint64(0)
+_ONE = np.uint64(1)
+_THREE = np.uint64(3)
+_63 = np.uint64(63)
+_52 = np.uint64(52)
+_1022 = np.uint64(1022)
+_FF = np.uint64(0xFF)
+
+
+@njit(nogil=True)
+def _zz(d):
+    return (d << _ONE) ^ (_ZERO - (d >> _63))
+
+
+@njit(nogil=True)
+def _bitlen(r, f1, u1):
+    """Bit length of r (uint64) from the exponent of float64(r) (f1, u1: one-element views)."""
+    f1[0] = np.float64(r)
+    e = u1[0] >> _52
+    return np.int64(e - _1022) if e > _1022 else np.int64(0)
+
+
+@njit(nogil=True)
+def _residual(mode, U, ext, c, r, j, h, f1, u1):
+    """Residual of column c at extended row j (>= HISTORY) under ``mode`` (reference r)."""
+    u = U[c, j]
+    if mode == RAW:
+        return u
+    if mode == DELTA:
+        d = u - U[c, j - 1]
+    elif mode == DELTA2:
+        d = u - (U[c, j - 1] << _ONE) + U[c, j - 2]
+    elif mode == DELTA3:
+        d = u - _THREE * U[c, j - 1] + _THREE * U[c, j - 2] - U[c, j - 3]
+    elif mode == INTEGRAL:
+        f1[0] = ext[c, j - 1] + h * ext[r, j]
+        d = u - u1[0]
+    elif mode == COPY:
+        d = u - U[r, j]
+    else:  # COPYNEG
+        d = u - (U[r, j] ^ _SIGN)
+    return _zz(d)
+
+
+@njit(nogil=True)
+def costs(ext, start, h, iq, iv, pc, pr, base, integ, copy, copyneg):
+    """Sum of residual bit lengths over extended rows ``start..`` of: the four base modes of
+    every column (``base`` (4, w)), INTEGRAL of columns ``iq`` with rates ``iv`` (``integ``;
+    skipped if h is NaN), COPY and COPYNEG of the pairs (``pc``, ``pr``)."""
+    U = ext.view(np.uint64)
+    f1 = np.empty(1)
+    u1 = f1.view(np.uint64)
+    w, m = ext.shape
+    for c in range(w):
+        for mode in range(4):
+            s = 0
+            for j in range(start, m):
+                s += _bitlen(_residual(mode, U, ext, c, 0, j, h, f1, u1), f1, u1)
+            base[mode, c] = s
+    if h == h:
+        for i in range(iq.shape[0]):
+            s = 0
+            for j in range(start, m):
+                s += _bitlen(_residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1), f1, u1)
+            integ[i] = s
+    for i in range(pc.shape[0]):
+        s = 0
+        t = 0
+        for j in range(start, m):
+            s += _bitlen(_residual(COPY, U, ext, pc[i], pr[i], j, h, f1, u1), f1, u1)
+            t += _bitlen(_residual(COPYNEG, U, ext, pc[i], pr[i], j, h, f1, u1), f1, u1)
+        copy[i] = s
+        copyneg[i] = t
+
+
+@njit(nogil=True)
+def integral_costs(ext, start, h, iq, iv, out):
+    """``out[i]``: sum of the INTEGRAL residual bit lengths of column ``iq[i]`` with rate
+    column ``iv[i]`` and step ``h``, over extended rows ``start..``."""
+    U = ext.view(np.uint64)
+    f1 = np.empty(1)
+    u1 = f1.view(np.uint64)
+    for i in range(iq.shape[0]):
+        s = 0
+        for j in range(start, ext.shape[1]):
+            s += _bitlen(_residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1), f1, u1)
+        out[i] = s
+
+
+@njit(nogil=True)
+def residual_planes(ext, mode, ref, h, out, offset):
+    """Column table and byte planes of a block into ``out[offset:]``; returns the end.
+
+    ``ext`` (w, HISTORY + n) holds the state rows then the block's rows, column-major."""
+    U = ext.view(np.uint64)
+    f1 = np.empty(1)
+    u1 = f1.view(np.uint64)
+    w, m = ext.shape
+    n = m - HISTORY
+    res = np.empty((w, n), dtype=np.uint64)
+    masks = np.zeros(w, dtype=np.uint8)
+    for c in range(w):
+        mc = mode[c]
+        rc = ref[c]
+        acc = _ZERO
+        for k in range(n):
+            r = _residual(mc, U, ext, c, rc, k + HISTORY, h, f1, u1)
+            res[c, k] = r
+            acc |= r
+        mask = 0
+        for p in range(8):
+            if (acc >> np.uint64(8 * p)) & _FF:
+                mask |= 1 << p
+        masks[c] = mask
+        q = offset + 4 * c  # table entry: mode u8, plane mask u8, reference u16
+        out[q] = mc
+        out[q + 1] = mask
+        rr = rc if mc >= INTEGRAL else 0
+        out[q + 2] = rr & 0xFF
+        out[q + 3] = (rr >> 8) & 0xFF
+    pos = offset + 4 * w
+    for p in range(7, -1, -1):
+        shift = np.uint64(8 * p)
+        for c in range(w):
+            if masks[c] & (1 << p):
+                for k in range(n):
+                    out[pos] = np.uint8((res[c, k] >> shift) & _FF)
+                    pos += 1
+    return pos
+
+
+_MAGIC = np.frombuffer(b"TWTB", dtype=np.uint8)
+
+
+@njit(nogil=True)
+def encode_block(state, rows, mode, ref, h, out, offset):
+    """One tick block (``twin.log.codec`` layout) into ``out[offset:]``; returns its end.
+
+    ``state`` (w, HISTORY): the last rows of the previous block, column-major, updated to
+    this block's last rows."""
+    n, w = rows.shape
+    ext = np.empty((w, n + HISTORY))
+    for c in range(w):
+        for j in range(HISTORY):
+            ext[c, j] = state[c, j]
+        for k in range(n):
+            ext[c, HISTORY + k] = rows[k, c]
+    for i in range(4):
+        out[offset + i] = _MAGIC[i]
+    pos = _put(out, offset + 4, 1, 2)  # codec version
+    pos = _put(out, pos, w, 2)
+    pos = _put(out, pos, n, 4)
+    pos = _put(out, pos, 0, 4)
+    hb = np.empty(1)
+    hb[0] = h
+    hu = hb.view(np.uint64)[0]
+    for i in range(8):
+        out[pos + i] = np.uint8((hu >> np.uint64(8 * i)) & _FF)
+    end = residual_planes(ext, mode, ref, h, out, pos + 8)
+    for c in range(w):
+        for j in range(HISTORY):
+            state[c, j] = ext[c, n + j]
+    return end
+
+
+@njit(nogil=True)
+def _put(out, pos, value, nbytes):
+    """``value`` (int, >= 0) little-endian in ``nbytes`` bytes."""
+    for i in range(nbytes):
+        out[pos + i] = (value >> (8 * i)) & 0xFF
+    return pos + nbytes
+
+
+@njit(nogil=True)
+def _varint_len(n):
+    k = 1
+    while n > 0x7F:
+        n >>= 7
+        k += 1
+    return k
+
+
+@njit(nogil=True)
+def _varint(out, pos, n):
+    while n > 0x7F:
+        out[pos] = (n & 0x7F) | 0x80
+        n >>= 7
+        pos += 1
+    out[pos] = n
+    return pos + 1
+
+
+@njit(nogil=True)
+def _timestamp(out, pos, t_ns):
+    """The Timestamp field 1 (seconds, nanos; zeros left out, as foxglove-sdk does)."""
+    sec = t_ns // 1_000_000_000
+    nsec = t_ns - sec * 1_000_000_000
+    body = (1 + _varint_len(sec) if sec else 0) + (1 + _varint_len(nsec) if nsec else 0)
+    out[pos] = 0x0A
+    pos = _varint(out, pos + 1, body)
+    if sec:
+        out[pos] = 0x08
+        pos = _varint(out, pos + 1, sec)
+    if nsec:
+        out[pos] = 0x10
+        pos = _varint(out, pos + 1, nsec)
+    return pos
+
+
+@njit(nogil=True)
+def _record_head(out, pos, size, cid, seq, t_ns):
+    out[pos] = 0x05  # Message
+    pos = _put(out, pos + 1, 22 + size, 8)
+    pos = _put(out, pos, cid, 2)
+    pos = _put(out, pos, seq, 4)
+    pos = _put(out, pos, t_ns, 8)
+    return _put(out, pos, t_ns, 8)
+
+
+@njit(nogil=True)
+def block_records(state, rows, mode, ref, h, rate, last_k, ticks_cid, template, slot_off,
+                  slot_col, bounds, n_topics, cids, seq, out, idx_cid, idx_t, idx_off):
+    """The Message records of one block's chunk into ``out``; returns (bytes, messages).
+
+    First the ``/ticks`` message (the block, encoded with :func:`encode_block`, at the time
+    of its first row), then for each published row (the first of each 1/``rate`` interval:
+    ``floor(t * rate + 1e-6)`` above ``last_k[0]``, which is updated) its Foxglove-facing
+    messages: the template tails of ``twin.log.fox`` with the row's doubles (column
+    ``slot_col[i]`` at byte ``slot_off[i]``) after the timestamp; tail k spans
+    ``bounds[k]:bounds[k+1]``, the first ``n_topics`` are whole messages, the others the
+    FrameTransform tails of one ``/tf`` message.
+
+    Args:
+        cids: channel of each topic, then of /tf (if there are frames).
+        seq: per-channel sequence counters (indexed by channel id), updated.
+        idx_*: channel, log time and offset of each message (for the message indexes).
+    """
+    t0 = np.int64(np.rint(rows[0, 0] * 1e9))
+    end = encode_block(state, rows, mode, ref, h, out, 31)
+    _record_head(out, 0, end - 31, ticks_cid, seq[ticks_cid], t0)
+    seq[ticks_cid] += 1
+    idx_cid[0] = ticks_cid
+    idx_t[0] = t0
+    idx_off[0] = 0
+    pos = end
+    nmsg = 1
+    if rate <= 0.0 or cids.shape[0] == 0:
+        return pos, nmsg
+    n_tails = bounds.shape[0] - 1
+    row = np.empty(template.shape[0], dtype=np.uint8)
+    ts = np.empty(24, dtype=np.uint8)
+    vals = np.empty(1)
+    vbytes = vals.view(np.uint8)
+    for i in range(rows.shape[0]):
+        k = np.int64(np.floor(rows[i, 0] * rate + 1e-6))
+        if k <= last_k[0]:
+            continue
+        last_k[0] = k
+        row[:] = template
+        for s in range(slot_off.shape[0]):
+            vals[0] = rows[i, slot_col[s]]
+            o = slot_off[s]
+            for b in range(8):
+                row[o + b] = vbytes[b]
+        tn = np.int64(np.rint(rows[i, 0] * 1e9))
+        ts_len = _timestamp(ts, 0, tn)
+        for k in range(n_topics):
+            n = bounds[k + 1] - bounds[k]
+            cid = cids[k]
+            idx_cid[nmsg] = cid
+            idx_t[nmsg] = tn
+            idx_off[nmsg] = pos
+            nmsg += 1
+            pos = _record_head(out, pos, ts_len + n, cid, seq[cid], tn)
+            seq[cid] += 1
+            out[pos:pos + ts_len] = ts[:ts_len]
+            pos += ts_len
+            out[pos:pos + n] = row[bounds[k]:bounds[k + 1]]
+            pos += n
+        if n_tails > n_topics:
+            size = 0
+            for k in range(n_topics, n_tails):
+                inner = ts_len + bounds[k + 1] - bounds[k]
+                size += 1 + _varint_len(inner) + inner
+            cid = cids[n_topics]
+            idx_cid[nmsg] = cid
+            idx_t[nmsg] = tn
+            idx_off[nmsg] = pos
+            nmsg += 1
+            pos = _record_head(out, pos, size, cid, seq[cid], tn)
+            seq[cid] += 1
+            for k in range(n_topics, n_tails):
+                inner = ts_len + bounds[k + 1] - bounds[k]
+                out[pos] = 0x0A  # FrameTransforms.transforms (field 1, length-delimited)
+                pos = _varint(out, pos + 1, inner)
+                out[pos:pos + ts_len] = ts[:ts_len]
+                pos += ts_len
+                n = bounds[k + 1] - bounds[k]
+                out[pos:pos + n] = row[bounds[k]:bounds[k + 1]]
+                pos += n
+    return pos, nmsg
+
+
+@njit(nogil=True)
+def message_indexes(idx_cid, idx_t, idx_off, nmsg, base, out, chan_off, counts, span):
+    """The MessageIndex records of a chunk (one per channel with messages, by channel id,
+    entries in file order) into ``out``; returns their length.  Per channel c (< the size
+    of ``counts``): ``counts[c]`` messages, ``chan_off[c]`` the file offset of its record
+    (``base`` + its position; -1 if none).  ``span``: the first and last log time."""
+    counts[:] = 0
+    lo = idx_t[0]
+    hi = idx_t[0]
+    for i in range(nmsg):
+        counts[idx_cid[i]] += 1
+        lo = min(lo, idx_t[i])
+        hi = max(hi, idx_t[i])
+    span[0] = lo
+    span[1] = hi
+    pos = 0
+    for c in range(counts.shape[0]):
+        chan_off[c] = -1
+        if counts[c] == 0:
+            continue
+        chan_off[c] = base + pos
+        body = 16 * counts[c]
+        out[pos] = 0x07  # MessageIndex
+        pos = _put(out, pos + 1, 2 + 4 + body, 8)
+        pos = _put(out, pos, c, 2)
+        pos = _put(out, pos, body, 4)
+        for i in range(nmsg):
+            if idx_cid[i] == c:
+                pos = _put(out, pos, idx_t[i], 8)
+                pos = _put(out, pos, idx_off[i], 8)
+    return pos
