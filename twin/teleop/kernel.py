@@ -225,14 +225,13 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
 
 
 @njit
-def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
+def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
     """Both controllers on this tick's readings; fills the commands of ``tk``, returns the
     slave pose command ``T_cmd`` in ``sc[8]``."""
     enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
     (mgeom, mprm, mlimit, mlast, R_map, T_home, T_ready, R_6_ft, p_6_ft, sgeom, slim, swt,
      sprm, sst, smp, sms, smg, smc) = ctl
     q, T, w_B, tau_g, T_s, T_cmd, Q, qsel, w0, wcmd, tau, tau_s, qs, ft, tau_gs = sc[5:20]
-    t0 = _clock(fn, sc[20])
     if encoder_decode(enc_p, tk[TK_COUNTS:TK_COUNTS + 7], q) < 0:
         q[:] = math.nan  # counts that could not be read: an invalid reading
     for i in range(6):
@@ -299,7 +298,6 @@ def control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, 
     elapsed = _clock(fn, sc[20]) - t0
     in_time = lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]
     tk[TK_PRODUCED] = 1.0 if in_time and not _fault(flt, FAULT_MISSED_TICK, t) else 0.0
-    return t0
 
 
 @njit
@@ -479,9 +477,10 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     for k in range(n):
         ccall(fn[_F_STEP1], (m_addr, d_addr))
         tick = int(ls[LS_TICK])
+        t0 = _clock(fn, sc[20])  # the controller's time: sense + control + guard + drives
         sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
-        t0 = control(t, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
-                     wd, flt)
+        control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
+                wd, flt)
         guard(t, lp, ls, wd, tk, ev)
         actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0)
         record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
