@@ -107,7 +107,7 @@ class BlockEncoder:
             in between reuse the choice.
     """
 
-    def __init__(self, layout: TickLayout, search_every: int = 10):
+    def __init__(self, layout: TickLayout, search_every: int = 4):
         self.width = w = layout.width
         self.search_every = max(1, int(search_every))
         self._state = np.zeros((w, HISTORY))  # last rows of the previous block, column-major

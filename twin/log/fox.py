@@ -10,7 +10,7 @@ no wrench schema, and one message per wrench keeps both vectors plottable under 
 The messages are encoded here, not with foxglove-sdk's ``Message(...).encode()``: that costs
 4-19 us per message of Python object building, held under the GIL on the writer thread.
 Each topic's message after its timestamp is a byte template with the row's doubles at fixed
-places; the writer's compiled kernel (``twin.log._kernels.message_records``) fills it and
+places; the writer's compiled kernel (``twin.log._kernels.block_records``) fills it and
 the timestamp in without the GIL, and :meth:`FoxgloveTopics.encode` is the same in numpy.
 The bytes are the standard protobuf wire format of the same schemas: identical to
 foxglove-sdk's encoding (tested) except that a double equal to zero is written rather than
@@ -322,7 +322,7 @@ class FoxgloveTopics:
         self._columns = np.array(columns, dtype=np.intp)
         self._bytes = (np.array(offsets, dtype=np.intp)[:, None] + np.arange(8)).ravel()
         self.has_tf = bool(self.frames)
-        # the same, for the writer's compiled kernel (twin.log._kernels.message_records)
+        # the same, for the writer's compiled kernel (twin.log._kernels.block_records)
         self.template = self._template.copy()
         self.slot_off = np.array(offsets, dtype=np.int64)
         self.slot_col = np.array(columns, dtype=np.int64)
@@ -339,7 +339,7 @@ class FoxgloveTopics:
         :meth:`channels`, stamped ``t_ns`` (the rows' times in ns).
 
         The reference encoding: the writer uses the compiled
-        ``twin.log._kernels.message_records`` on the same templates, which the tests check
+        ``twin.log._kernels.block_records`` on the same templates, which the tests check
         against this, byte for byte."""
         m = len(rows)
         buf = np.tile(self._template, (m, 1))

@@ -3,13 +3,14 @@
 Why not ``mcap.writer.Writer``: its ``add_message`` costs about 10 us of Python per message
 on the reference VM (record objects, a BytesIO chunk builder, per-message index updates),
 which for the ~1000 Foxglove-facing messages per simulated second is a millisecond of the
-writer thread's GIL time every 100 ms.  Here a whole chunk (one tick block and the messages
-derived from it) is assembled with one ``struct.pack`` per message, compressed in one
-``zstandard`` call and written with one ``os.write``, so it reaches the OS complete or not at
-all from this process's side.  The records follow the MCAP specification
-(https://mcap.dev/spec); the summary (schemas, channels, statistics, chunk and metadata
-indexes, summary offsets) makes the file indexed for Foxglove and ``mcap``'s seeking
-reader, and ``tests/test_log.py`` reads every file with ``mcap``'s own readers too.
+writer thread's GIL time every 100 ms.  Here the Message records of a chunk (one tick block
+and the messages derived from it) come built (``twin.log._kernels.block_records``), and the
+chunk is compressed in one ``zstandard`` call and written with its message indexes in one
+``os.writev``, so it reaches the OS complete or not at all from this process's side.  The
+records follow the MCAP specification (https://mcap.dev/spec); the summary (schemas,
+channels, statistics, chunk and metadata indexes, summary offsets) makes the file indexed
+for Foxglove and ``mcap``'s seeking reader, and ``tests/test_log.py`` reads every file
+with ``mcap``'s own readers too.
 
 The scanner reads a file front to back without the summary, so a file cut anywhere (a killed
 writer) reads up to its last complete record; chunks are CRC-checked.

@@ -170,6 +170,10 @@ class RunLogger:
         self._rate = float(foxglove_rate or 0.0)
         static_frames = [(str(p), str(c), [float(v) for v in tr], [float(v) for v in q])
                          for p, c, tr, q in static_frames]
+        for p, c, tr, q in static_frames:
+            if len(tr) != 3 or len(q) != 4:
+                raise ValueError(f"static frame {p}->{c}: expected translation (3) and "
+                                 f"quat_xyzw (4), got {len(tr)} and {len(q)} values")
         tf_frames = [(str(p), str(c), str(topic)) for p, c, topic in tf_frames]
         if foxglove_topics is None:
             foxglove_topics = [tl.topic for tl in layout.topics
@@ -188,6 +192,7 @@ class RunLogger:
         self._signal_reason: str | None = None
         self._t_last = 0.0
         self._rows = 0
+        self._buffer = np.empty((100, layout.width))  # the block handed over (one in flight)
         self._closed = True  # until the file is set up (also what __del__ looks at)
         self._shared = _Shared()
 
@@ -287,7 +292,7 @@ class RunLogger:
             raise LogValidationError(self._time_problem(t))
         ev = [(_check_event(et, lvl, txt), lvl, txt) for et, lvl, txt in events] if events \
             else ()
-        block = rows.copy()
+        n = len(rows)
         sh = self._shared
         self._critical = True
         try:
@@ -295,11 +300,16 @@ class RunLogger:
                 while sh.pending and sh.failure is None:
                     sh.cond.wait()
                 self._check_failure()
+                # the writer is done with the buffer: reuse it (no allocation, no page faults)
+                if self._buffer.shape[0] < n:
+                    self._buffer = np.empty((n, self._width))
+                block = self._buffer[:n]
+                np.copyto(block, rows)
                 sh.items.append(("block", block, ev))
                 sh.pending += 1
                 sh.cond.notify_all()
             self._t_last = t1
-            self._rows += len(block)
+            self._rows += n
         finally:
             self._critical = False
         if self._pending_signal is not None:
