@@ -610,9 +610,12 @@ def test_ctrl_c_during_close_waits_for_the_finished_file(tmp_path, monkeypatch):
     log.__enter__()
     log.write_block(golden_rows("idle")[:50])
     join = log._thread.join
+    sent = []
 
     def interrupted_join(timeout=None):
-        os.kill(os.getpid(), signal.SIGINT)  # the handler runs during close(): deferred
+        if not sent:  # one Ctrl-C (a second one during close() would be raised at once)
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)  # the handler runs during close(): deferred
         join(timeout)
 
     monkeypatch.setattr(log._thread, "join", interrupted_join)

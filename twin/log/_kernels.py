@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin._jit import njit
+from twin._jit import JIT_ENABLED, njit
 
 RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG = range(7)
 HISTORY = 3
@@ -358,3 +358,23 @@ def message_indexes(idx_cid, idx_t, idx_off, nmsg, base, out, chan_off, counts, 
                 pos = _put(out, pos, idx_t[i], 8)
                 pos = _put(out, pos, idx_off[i], 8)
     return pos
+
+
+def _quiet(fn):
+    """With NUMBA_DISABLE_JIT=1 the kernels run as Python on numpy scalars, where the uint64
+    wrap-around they rely on warns; compiled code does not."""
+    import functools
+
+    @functools.wraps(fn)
+    def call(*args):
+        with np.errstate(all="ignore"):
+            return fn(*args)
+
+    return call
+
+
+if not JIT_ENABLED:
+    for _name in ("costs", "integral_costs", "residual_planes", "encode_block",
+                  "block_records", "message_indexes"):
+        globals()[_name] = _quiet(globals()[_name])
+    del _name
