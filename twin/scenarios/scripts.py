@@ -2,9 +2,10 @@
 
 Each script is callable for one time, ``script(t) -> (T (4, 4), twist (6,))`` or None (the
 hand is off the stylus), and has ``batch(ts) -> (T (n, 4, 4), twist (n, 6), active (n,))``
-for a block of times, which the compiled loop uses once per block.  Both evaluate the same
-expressions (numpy's elementwise sin/cos are the C library's here, as ``math``'s are), and
-tests/test_scenarios_scripts.py checks that they agree bit for bit.
+for a block of times, which the loop uses once per block.  The segment motions of free
+motion run as a compiled kernel (the loop evaluates them every 50 ms of simulated time);
+tests/test_parity.py checks them, through the loop, against the golden logs of the Python
+scripts they replaced.
 """
 
 from __future__ import annotations
@@ -13,75 +14,67 @@ import math
 
 import numpy as np
 
+from twin._jit import njit
 from twin.kinematics import HapticMaster
 
 
-def _axis_rotation(i: int, a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    j, k = (i + 1) % 3, (i + 2) % 3
-    R = np.eye(3)
-    R[j, j], R[j, k], R[k, j], R[k, k] = c, -s, s, c
-    return R
+@njit
+def segment_motion(home, segs, seg_time, two, ts, T, twist):
+    """The hand pose T (n, 4, 4) and twist (n, 6) of :class:`SegmentScript` at times ts.
+
+    ``segs`` (k, 3) = (axis, amp, omega) per segment; ``two`` = 2.0, passed in so that the
+    compiler cannot turn ``pow(s, 2)`` into ``s * s`` (libm's pow, which Python's ``**``
+    calls, differs from the product by an ulp for some s)."""
+    H = np.ascontiguousarray(home[:3, :3])
+    R = np.empty((3, 3))
+    for r in range(ts.size):
+        t = ts[r]
+        T[r] = home
+        twist[r] = 0.0
+        k = int(t // seg_time)
+        if k >= segs.shape[0]:
+            continue
+        axis, amp, om = int(segs[k, 0]), segs[k, 1], segs[k, 2]
+        tau = t - k * seg_time
+        w = math.pow(math.sin(math.pi * tau / seg_time), two)
+        dw = math.pi / seg_time * math.sin(2 * math.pi * tau / seg_time)
+        x = amp * math.sin(om * tau) * w
+        v = amp * (om * math.cos(om * tau) * w + math.sin(om * tau) * dw)
+        if axis < 3:
+            T[r, axis, 3] += x
+        else:  # rotation about axis - 3 by x, then the product with home
+            i = axis - 3
+            j, m = (i + 1) % 3, (i + 2) % 3
+            c, s = math.cos(x), math.sin(x)
+            R[:, :] = 0.0
+            R[i, i] = 1.0
+            R[j, j], R[j, m], R[m, j], R[m, m] = c, -s, s, c
+            T[r, :3, :3] = np.dot(R, H)
+        twist[r, axis] = v
 
 
 class SegmentScript:
     """One axis at a time: segment k moves axis ``segments[k] = (axis, amp, omega)`` (axis
     0-2 translation along x, y, z of {B}; 3-5 rotation about them) as
     ``amp sin(omega tau) sin^2(pi tau / seg_time)`` over ``seg_time`` s (smooth start and end;
-    the peak rate is close to amp * omega).  After the last segment the hand rests at home."""
+    the peak rate is close to amp * omega).  After the last segment the hand rests at home.
+    Both calls evaluate the compiled :func:`segment_motion`."""
 
     def __init__(self, home: np.ndarray, segments, seg_time: float):
-        self.home = np.asarray(home, float)
+        self.home = np.ascontiguousarray(home, dtype=float)
         self.segments = list(segments)
         self.seg_time = float(seg_time)
+        self._segs = np.array(self.segments, dtype=float).reshape(-1, 3)
 
     def __call__(self, t):
-        k = int(t // self.seg_time)
-        T = self.home.copy()
-        twist = np.zeros(6)
-        if k >= len(self.segments):
-            return T, twist
-        axis, amp, om = self.segments[k]
-        st = self.seg_time
-        tau = t - k * st
-        w = math.sin(math.pi * tau / st) ** 2
-        dw = math.pi / st * math.sin(2 * math.pi * tau / st)
-        x = amp * math.sin(om * tau) * w
-        v = amp * (om * math.cos(om * tau) * w + math.sin(om * tau) * dw)
-        if axis < 3:
-            T[axis, 3] += x
-        else:
-            T[:3, :3] = _axis_rotation(axis - 3, x) @ self.home[:3, :3]
-        twist[axis] = v
-        return T, twist
+        T, twist, _ = self.batch(np.array([float(t)]))
+        return T[0], twist[0]
 
     def batch(self, ts: np.ndarray):
-        ts = np.asarray(ts, float)
-        n, st = len(ts), self.seg_time
-        T = np.broadcast_to(self.home, (n, 4, 4)).copy()
-        twist = np.zeros((n, 6))
-        seg = (ts // st).astype(np.int64)
-        for k in range(max(int(seg[0]), 0), min(int(seg[-1]) + 1, len(self.segments))):
-            axis, amp, om = self.segments[k]
-            sel = np.nonzero(seg == k)[0]
-            if not sel.size:
-                continue
-            tau = ts[sel] - k * st
-            # Python's float ** 2 is libm's pow, which can differ from x * x by an ulp
-            w = np.array([x ** 2 for x in np.sin(math.pi * tau / st).tolist()])
-            dw = math.pi / st * np.sin(2 * math.pi * tau / st)
-            x = amp * np.sin(om * tau) * w
-            v = amp * (om * np.cos(om * tau) * w + np.sin(om * tau) * dw)
-            if axis < 3:
-                T[sel, axis, 3] += x
-            else:  # _axis_rotation of every x, then the same product with home
-                i = axis - 3
-                j, m = (i + 1) % 3, (i + 2) % 3
-                c, s = np.cos(x), np.sin(x)
-                R = np.broadcast_to(np.eye(3), (len(sel), 3, 3)).copy()
-                R[:, j, j], R[:, j, m], R[:, m, j], R[:, m, m] = c, -s, s, c
-                T[sel, :3, :3] = R @ self.home[:3, :3]
-            twist[sel, axis] = v
+        ts = np.ascontiguousarray(ts, dtype=float)
+        n = len(ts)
+        T, twist = np.empty((n, 4, 4)), np.empty((n, 6))
+        segment_motion(self.home, self._segs, self.seg_time, 2.0, ts, T, twist)
         return T, twist, np.ones(n)
 
 
