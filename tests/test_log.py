@@ -526,7 +526,7 @@ def test_a_writer_thread_failure_reaches_the_caller(tmp_path, monkeypatch):
     def broken(rows):
         raise OSError("disk full")
 
-    monkeypatch.setattr(log._thread._args[2], "plan", broken)
+    monkeypatch.setattr(log._thread._args[2], "plan", broken)  # the thread's BlockEncoder
     log.write_block(rows[:10])  # handed over; the thread fails on it
     with pytest.raises(RuntimeError, match="disk full"):
         for s in range(10, len(rows), 10):  # the next hand-over sees the failure

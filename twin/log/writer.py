@@ -231,10 +231,16 @@ class RunLogger:
         except BaseException:
             writer.close()
             raise
+        try:
+            encoder = codec.BlockEncoder(layout, search_every)
+            chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate)
+            _warm_up(layout, fox, ticks_id, fox_ids, self._rate, search_every)
+        except BaseException:
+            writer.close()
+            raise
         self._thread = threading.Thread(
             target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
-            args=(self._shared, writer, codec.BlockEncoder(layout, search_every), fox,
-                  ticks_id, events_id, fox_ids, self._rate))
+            args=(self._shared, writer, encoder, chunk, events_id))
         self._thread.start()
         self._closed = False
 
@@ -486,13 +492,29 @@ class RunLogger:
 # ---------------------------------------------------------------------- the writer thread
 
 
+def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int],
+             rate: float, search_every: int) -> None:
+    """Run the writer's kernels once on two rows, on the caller's thread before the run: numba
+    loads (or, the first time in a checkout, compiles) them now, not at the first block,
+    where the loop would wait for it."""
+    rows = np.zeros((2, layout.width))
+    rows[1, 0] = 1e-3
+    encoder = codec.BlockEncoder(layout, search_every)
+    _ChunkBuilder(fox, ticks_id, fox_ids, rate).records(encoder.state, rows,
+                                                        *encoder.plan(rows))
+    from . import _kernels
+
+    idx = np.zeros((3, 1), dtype=np.int64)
+    _kernels.message_indexes(idx[0], idx[1], idx[2], 1, 0, np.empty(64, dtype=np.uint8),
+                             np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64),
+                             np.empty(2, dtype=np.int64))
+
+
 def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
-                   fox: FoxgloveTopics, ticks_id: int, events_id: int, fox_ids: list[int],
-                   rate: float) -> None:
+                   chunk: _ChunkBuilder, events_id: int) -> None:
     """Take items off the queue in order and write them; on a failure keep only trying to
     finish the file (the caller sees the failure at its next call)."""
     events: list[tuple[int, bytes]] = []  # events outside blocks, written with the next chunk
-    chunk = _ChunkBuilder(fox, ticks_id, fox_ids, rate)
     while True:
         with sh.cond:
             while not sh.items:
