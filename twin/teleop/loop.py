@@ -234,6 +234,9 @@ class TeleopLoop:
         self._op_wrench = self.operator.wrench_B if self.operator else np.zeros(6)
         self._op_prm = op_prm
         self._faults = np.zeros((8, 3))
+        self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
+        self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
+        self._no_push = np.zeros((1, 3))
 
     #: Faults :meth:`inject` knows, by name.
     FAULTS = {"ft_nan": K.FAULT_FT_NAN, "master_tau_nan": K.FAULT_MASTER_TAU_NAN,
@@ -261,9 +264,11 @@ class TeleopLoop:
 
     def _block_times(self, n: int) -> np.ndarray:
         """The times of the next n ticks, accumulated as mj_step2 advances d.time."""
-        steps = np.full(n, self.model.opt.timestep)
+        steps = self._steps[:n]
         steps[0] = self._ls[K.LS_TIME]
-        return np.cumsum(steps)  # sequential sums: t_k+1 = t_k + dt, as mj_step2 adds
+        ts = np.cumsum(steps)  # sequential sums: t_k+1 = t_k + dt, as mj_step2 adds
+        steps[0] = self.model.opt.timestep
+        return ts
 
     def _refill_noise(self, n: int) -> None:
         """At least n rows of F/T noise after the cursor, drawn in order from the run's rng:
@@ -298,13 +303,11 @@ class TeleopLoop:
             else:
                 push = np.array([np.asarray(self.push.force(t), float) for t in ts.tolist()])
         else:
-            push = np.zeros((1, 3))
+            push = self._no_push
         self._refill_noise(n)
-        d = self.data
-        K.run_block(n, self._fn, np.uint64(self.model._address), np.uint64(d._address),
-                    self._lp, self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd,
-                    self._mgd, op, push, self.watchdog.kernel_state, self._noise, self.rows,
-                    self._ev, self._faults)
+        K.run_block(n, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
+                    self._idx, self._dev, self._ctl, self._gsd, self._mgd, op, push,
+                    self.watchdog.kernel_state, self._noise, self.rows, self._ev, self._faults)
         self._events_to_text()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
@@ -318,7 +321,10 @@ class TeleopLoop:
         self.run(1)
 
     def _events_to_text(self) -> None:
-        for t, code, a, b in self._ev[:int(self._ls[K.LS_EVENTS])].tolist():
+        n = int(self._ls[K.LS_EVENTS])
+        if not n:
+            return
+        for t, code, a, b in self._ev[:n].tolist():
             self.events.append((t,) + _event_text(int(code), a, b))
 
     def pop_events(self) -> list[tuple[float, str, str]]:
