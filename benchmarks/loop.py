@@ -58,16 +58,20 @@ def loop_rate(duration: float, logging: bool) -> dict:
     n = round(duration / cfg.control_dt) - 1
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
-        t0 = time.perf_counter()
         if logging:
-            with RunLogger(path, {"benchmark": "loop"}, static_frames=static_frames(loop),
-                           tf_frames=TF_FRAMES) as log:
+            # The constructor loads (or, once per checkout, compiles) the writer's kernels:
+            # outside the timing, as twin run's start-up is; closing the file is inside.
+            log = RunLogger(path, {"benchmark": "loop"}, static_frames=static_frames(loop),
+                            tf_frames=TF_FRAMES)
+            t0 = time.perf_counter()
+            with log:
                 done = 0
                 while done < n:
                     k = min(BLOCK_TICKS, n - done)
                     log.write_block(loop.step(k), loop.pop_events())
                     done += k
         else:
+            t0 = time.perf_counter()
             done = 0
             while done < n:
                 k = min(BLOCK_TICKS, n - done)

@@ -463,7 +463,7 @@ def scratch():
             np.zeros((4, 4)))
 
 
-@njit
+@njit(nogil=True)  # the log's writer thread runs its Python parts meanwhile
 def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
               noise, rows, ev, flt):
     """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
