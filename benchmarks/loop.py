@@ -1,10 +1,11 @@
 """Benchmark of the coupled teleoperation loop (a benchmark, not a test: it prints).
 
 One run reports, in one process so that the ratios are robust to the machine's load:
-- the bare ``mj_step`` rate of the same scene (hand on the stylus, from Python);
 - the free-motion loop with full logging (``twin run``'s own path: blocks of ticks, the
   MCAP writer thread) and without logging: ticks per second, real-time factor, and the
-  loop rate as a fraction of the bare physics rate;
+  loop rate as a fraction of the bare ``mj_step`` rate of the same scene (hand on the
+  stylus, from Python), stepped between the loop's blocks so that both rates see the same
+  machine speed (a shared VM's speed drifts by 2x within a minute);
 - the controller time per tick (sense + control + safety + drives, from the log's
   ``/loop/timing``): median and p99;
 - the log's size per simulated second and the logging share of a tick.
@@ -36,54 +37,73 @@ from twin.sim.scene import Scene  # noqa: E402
 from twin.teleop.loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
 
 
-def bare_step_rate(seconds: float = 2.0) -> float:
+class BareScene:
     """mj_step of the same scene (hand on the stylus), held in equilibrium at home by
     constant generalised forces, so that it steps a quiet state as the loop does."""
-    scene = Scene.load(hand_mass=0.3)
-    m, d = scene.model, scene.data
-    mujoco.mj_forward(m, d)
-    d.qfrc_applied[:] = d.qfrc_bias
-    n = int(seconds / m.opt.timestep)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    return n / (time.perf_counter() - t0)
+
+    def __init__(self):
+        scene = Scene.load(hand_mass=0.3)
+        self.m, self.d = scene.model, scene.data
+        mujoco.mj_forward(self.m, self.d)
+        self.d.qfrc_applied[:] = self.d.qfrc_bias
+        self.steps, self.wall = 0, 0.0
+
+    def step(self, n: int) -> None:
+        m, d = self.m, self.d
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        self.wall += time.perf_counter() - t0
+        self.steps += n
 
 
-def loop_rate(duration: float, logging: bool) -> dict:
+def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 1.0) -> dict:
+    """The free-motion loop in segments of ``segment`` simulated seconds, each followed by
+    as many bare steps of the same scene: each segment's loop rate is compared with the
+    bare rate measured right after it (the machine's drifting speed cancels in the ratio),
+    and the median over the segments is reported.  With logging, each segment writes a log
+    of its own and closes it inside its timing (the writer thread has finished when the
+    bare steps run, so it neither slows them nor is hidden from the loop's time)."""
     p = scenarios.parameters("free-motion", duration=duration)
     cfg, script, push = scenarios.get("free-motion").build(p)
     loop = TeleopLoop(cfg, script, push)
     loop.run(1)  # compile or load the kernels before timing
-    n = round(duration / cfg.control_dt) - 1
+    per_seg = round(segment / cfg.control_dt)
+    n_seg = max(1, round(duration / segment))
+    fractions, walls, sizes = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "bench.mcap")
-        if logging:
-            # The constructor loads (or, once per checkout, compiles) the writer's kernels:
-            # outside the timing, as twin run's start-up is; closing the file is inside.
-            log = RunLogger(path, {"benchmark": "loop"}, static_frames=static_frames(loop),
-                            tf_frames=TF_FRAMES)
-            t0 = time.perf_counter()
-            with log:
-                done = 0
-                while done < n:
-                    k = min(BLOCK_TICKS, n - done)
-                    log.write_block(loop.step(k), loop.pop_events())
-                    done += k
-        else:
+        for s in range(n_seg):
+            path = os.path.join(tmp, f"bench{s}.mcap")
+            # The constructor loads the writer's kernels: outside the timing, as twin run's
+            # start-up is; closing the file (the writer's last blocks) is inside.
+            log = (RunLogger(path, {"benchmark": "loop"}, static_frames=static_frames(loop),
+                             tf_frames=TF_FRAMES) if logging else None)
             t0 = time.perf_counter()
             done = 0
-            while done < n:
-                k = min(BLOCK_TICKS, n - done)
-                loop.step(k)
+            while done < per_seg:
+                k = min(BLOCK_TICKS, per_seg - done)
+                rows = loop.step(k)
+                if log is not None:
+                    log.write_block(rows, loop.pop_events())
                 done += k
-        wall = time.perf_counter() - t0
-        size = os.path.getsize(path) if logging else 0
+            if log is not None:
+                log.close()
+            wall = time.perf_counter() - t0
+            bare.steps, bare.wall = 0, 0.0
+            bare.step(per_seg)
+            fractions.append((per_seg / wall) / (bare.steps / bare.wall))
+            walls.append(wall)
+            sizes.append(os.path.getsize(path) if logging else 0)
     ct = loop.stats["controller_time"][1:] * 1e6
-    return dict(ticks=n, wall_s=wall, real_time_factor=n * cfg.control_dt / wall,
-                tick_rate_hz=n / wall, controller_us_median=float(np.median(ct)),
+    sim = n_seg * per_seg * cfg.control_dt
+    wall = float(sum(walls))
+    return dict(ticks=n_seg * per_seg, wall_s=wall, real_time_factor=sim / wall,
+                tick_rate_hz=n_seg * per_seg / wall,
+                fraction_of_bare=float(np.median(fractions)),
+                fraction_range=(float(min(fractions)), float(max(fractions))),
+                controller_us_median=float(np.median(ct)),
                 controller_us_p99=float(np.percentile(ct, 99)),
-                log_mb_per_sim_s=size / 1e6 / (n * cfg.control_dt))
+                log_mb_per_sim_s=sum(sizes) / 1e6 / sim)
 
 
 def main() -> None:
@@ -91,23 +111,25 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--json", help="write the numbers to FILE")
     args = ap.parse_args()
-    bare = bare_step_rate()
-    no_log = loop_rate(args.duration, logging=False)
-    with_log = loop_rate(args.duration, logging=True)
-    bare2 = bare_step_rate()  # again: the machine's load drifts; the ratio uses the mean
-    bare = 0.5 * (bare + bare2)
-    frac = with_log["tick_rate_hz"] / bare
-    frac_nolog = no_log["tick_rate_hz"] / bare
-    log_share = 1.0 - no_log["wall_s"] / no_log["ticks"] / (with_log["wall_s"] / with_log["ticks"])
-    res = dict(bare_mj_step_hz=bare, loop_logging=with_log, loop_no_logging=no_log,
+    bare = BareScene()
+    no_log = loop_rate(args.duration, logging=False, bare=bare)
+    with_log = loop_rate(args.duration, logging=True, bare=bare)
+    frac, frac_nolog = with_log["fraction_of_bare"], no_log["fraction_of_bare"]
+    # the logging share of a tick: the two runs' tick times, each relative to its own bare
+    # step time (the machine's speed differs between the runs)
+    tick_log = 1.0 / frac
+    tick_nolog = 1.0 / frac_nolog
+    log_share = 1.0 - tick_nolog / tick_log
+    res = dict(loop_logging=with_log, loop_no_logging=no_log,
                loop_fraction_of_bare_physics=frac, loop_fraction_no_logging=frac_nolog,
                logging_share_of_tick=log_share)
-    print(f"bare mj_step of the scene: {bare:,.0f} steps/s (mean of {bare2:,.0f} and before)")
     for name, r in (("with MCAP logging", with_log), ("without logging", no_log)):
+        lo, hi = r["fraction_range"]
         print(f"free-motion loop {name}: {r['real_time_factor']:.1f}x real time, "
-              f"{r['tick_rate_hz']:,.0f} ticks/s; controller per tick median "
-              f"{r['controller_us_median']:.1f} us, p99 {r['controller_us_p99']:.1f} us")
-    print(f"loop rate / bare physics rate: {frac:.3f} with logging, {frac_nolog:.3f} without")
+              f"{r['tick_rate_hz']:,.0f} ticks/s; loop rate / bare mj_step rate of the scene "
+              f"{r['fraction_of_bare']:.3f} (median of 1 s segments, range {lo:.3f}-{hi:.3f});"
+              f" controller per tick median {r['controller_us_median']:.1f} us, "
+              f"p99 {r['controller_us_p99']:.1f} us")
     print(f"log: {with_log['log_mb_per_sim_s']:.3f} MB per simulated s; logging "
           f"{100 * log_share:.1f} % of a tick")
     goals = [(f"loop with logging >= 0.5 of bare mj_step (stretch 0.67): {frac:.3f}",

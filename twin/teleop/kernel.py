@@ -239,7 +239,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         ft[i] = tk[TK_FT + i]
     # the slave wrench at the tool point, rotated into {B}
     sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
-    if sensing:
+    if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
         crs_forward(sgeom, qs, T_s)
         R_s = np.ascontiguousarray(T_s[:3, :3])
         R_ft = np.dot(R_s, R_6_ft)

@@ -1,0 +1,105 @@
+"""Where a tick of the compiled loop goes (a benchmark, not a test: it prints).
+
+Runs the free-motion loop's tick as ``twin.teleop.kernel.run_block`` does, with the wall
+clock read between the steps (``mj_step1``, sense, control, guard, actuate, record,
+``mj_step2``), and the rest of ``TeleopLoop.run`` (Python once per block: the script, the
+noise, the events, the kernel call) as the remainder; beside them, the bare ``mj_step`` of
+the same scene from Python.  The clock reads cost ~40 ns each (8 per tick).
+
+    python benchmarks/loop_profile.py [--blocks N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+import twin.teleop.kernel as K
+from twin import scenarios
+from twin._jit import njit
+from twin.sim._mjc import ccall
+from twin.sim.scene import Scene
+from twin.teleop.loop import BLOCK_TICKS, TeleopLoop
+
+STEPS = ("mj_step1", "sense", "control", "guard", "actuate", "record", "mj_step2")
+
+
+@njit(cache=False)
+def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+                 noise, rows, ev, flt, acc):
+    """run_block's sequence with the clock between the steps (acc: seconds per step)."""
+    sc = K.scratch()
+    tk = np.zeros(K.TK_SIZE)
+    ls[K.LS_EVENTS] = 0.0
+    t = ls[K.LS_TIME]
+    every = int(lp[K.LP_COMMAND_EVERY])
+    ts = sc[20]
+    for k in range(n):
+        c0 = K._clock(fn, ts)
+        ccall(fn[0], (m_addr, d_addr))
+        c1 = K._clock(fn, ts)
+        tick = int(ls[K.LS_TICK])
+        K.sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
+        c2 = K._clock(fn, ts)
+        K.control(t, c1, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
+                  tick % every == 0, wd, flt)
+        c3 = K._clock(fn, ts)
+        K.guard(t, lp, ls, wd, tk, ev)
+        c4 = K._clock(fn, ts)
+        K.actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, c1)
+        c5 = K._clock(fn, ts)
+        K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+        c6 = K._clock(fn, ts)
+        ccall(fn[1], (m_addr, d_addr))
+        c7 = K._clock(fn, ts)
+        t = t + lp[K.LP_DT]
+        K._mujoco_warnings(t, ls, mjb[10], ev)
+        ls[K.LS_TICK] = tick + 1
+        ls[K.LS_TIME] = t
+        for i, (a, b) in enumerate(((c0, c1), (c1, c2), (c2, c3), (c3, c4), (c4, c5), (c5, c6),
+                                    (c6, c7))):
+            acc[i] += b - a
+    return n
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--blocks", type=int, default=100, help="50-tick blocks to time")
+    args = ap.parse_args()
+    p = scenarios.parameters("free-motion", duration=args.blocks * BLOCK_TICKS * 1e-3 + 1.0)
+    cfg, script, push = scenarios.get("free-motion").build(p)
+    loop = TeleopLoop(cfg, script, push)
+    acc = np.zeros(len(STEPS))
+    real = K.run_block
+    K.run_block = lambda *a: _timed_block(*a, acc)
+    loop.run(BLOCK_TICKS)  # compiles the timed copy
+    acc[:] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(args.blocks):
+        loop.run(BLOCK_TICKS)
+    wall = time.perf_counter() - t0
+    K.run_block = real
+    n = args.blocks * BLOCK_TICKS
+    scene = Scene.load(hand_mass=0.3)
+    m, d = scene.model, scene.data
+    mujoco.mj_forward(m, d)
+    d.qfrc_applied[:] = d.qfrc_bias
+    t1 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    bare = (time.perf_counter() - t1) / n
+    tick = wall / n
+    print(f"free-motion tick: {tick * 1e6:.1f} us (loop / bare mj_step rate "
+          f"{bare / tick:.3f}); bare mj_step of the scene from Python: {bare * 1e6:.1f} us")
+    for name, a in zip(STEPS, acc, strict=True):
+        print(f"  {name:<10} {a / n * 1e6:7.2f} us  {100 * a / wall:5.1f} %")
+    rest = wall - acc.sum()
+    print(f"  {'python':<10} {rest / n * 1e6:7.2f} us  {100 * rest / wall:5.1f} %  "
+          "(once per block: script, noise, events, the kernel call; and the clock reads)")
+
+
+if __name__ == "__main__":
+    main()
