@@ -20,19 +20,26 @@ test: $(STAMP)
 
 # The thesis experiments: free motion (no smoothing, sigmoid), force feedback, contact;
 # each run's MCAP log, HTML report and MP4 replay under renders/ (generated, not committed).
+# Two runs at a time (run -> report -> render each), one per core.
 RUNS := free-motion:none free-motion:sigmoid force-feedback:- contact:-
 
 demo: $(STAMP)
 	mkdir -p renders/design
 	$(BIN)/twin check --json renders/check.json
-	@set -e; for r in $(RUNS); do \
+	@set -e; i=0; pids=""; for r in $(RUNS); do \
 	  name=$${r%%:*}; smooth=$${r##*:}; \
 	  if [ "$$smooth" = "-" ]; then dir=renders/$$name; set=""; \
 	  else dir=renders/$$name-$$smooth; set="--set smoothing=$$smooth"; fi; \
-	  $(BIN)/twin run $$name $$set --out $$dir --quiet; \
-	  $(BIN)/twin report $$dir/$$name.mcap --out $$dir/report; \
-	  $(BIN)/twin render $$dir/$$name.mcap --out $$dir/$$name.mp4 --no-shadows --quiet; \
-	done
+	  mkdir -p $$dir; \
+	  ( $(BIN)/twin run $$name $$set --out $$dir --quiet && \
+	    $(BIN)/twin report $$dir/$$name.mcap --out $$dir/report && \
+	    $(BIN)/twin render $$dir/$$name.mcap --out $$dir/$$name.mp4 --no-shadows --quiet \
+	  ) > $$dir/demo.log 2>&1 & pids="$$pids $$!:$$dir"; i=$$((i + 1)); \
+	  if [ $$((i % 2)) -eq 0 ]; then \
+	    for p in $$pids; do wait $${p%%:*} || { cat $${p#*:}/demo.log; exit 1; }; \
+	      cat $${p#*:}/demo.log; done; pids=""; fi; \
+	done; for p in $$pids; do wait $${p%%:*} || { cat $${p#*:}/demo.log; exit 1; }; \
+	  cat $${p#*:}/demo.log; done
 	$(BIN)/twin design datasheet --json renders/design/datasheet.json --out renders/design
 	@echo; echo "Outputs under renders/: check.json; per run DIR/NAME.mcap (open in Foxglove),"
 	@echo "DIR/report/report.html and metrics.json, DIR/NAME.mp4; design/datasheet.*"
