@@ -72,8 +72,13 @@ def test_generic_3x3_problem_culling_equals_exhaustive(seed, n_points):
 
     fb = FiveBar(*params[-1])
     x, rho, q1 = pts.T
-    q = fb.inverse(np.stack([x, rho * np.cos(q1), rho * np.sin(q1)], -1))
+    target = np.stack([x, rho * np.cos(q1), rho * np.sin(q1)], -1)
+    q = fb.inverse(target)
+    # Only where the linkage's own assembly mode reaches the point from those motor angles:
+    # elsewhere (e.g. seed 2432) inverse's working mode closes the loop on the other
+    # assembly branch, forward lands millimetres away, and dO3/dq is that other point's.
     ok = np.all(np.isfinite(q), -1)
+    ok[ok] = np.all(np.abs(fb.forward(q[ok]) - target[ok]) < 1e-9, -1)
     if ok.any():
         M = matrix(np.broadcast_to(params[-1], (int(ok.sum()), 5)), pts[ok])
         np.testing.assert_allclose(M, fb.inverse_jacobian(q[ok]), rtol=1e-9, atol=1e-12)
