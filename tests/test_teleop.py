@@ -431,3 +431,39 @@ def test_contact_scenario_feels_the_table(tmp_path):
     hold = (f["t"] > 1.2) & (f["t"] < 1.5)
     up = f["force"][hold, 1]  # +j: the table pushes the tool up, the master pushes the hand up
     assert up.min() > 0.1 and up.max() < 1.5
+
+
+def test_velocity_estimate_during_a_watchdog_trip_is_one_update_per_tick():
+    """While the watchdog holds the slave, (5.53)'s derivative filter still gets exactly one
+    update per tick (the Python loop called the PD twice per tripped tick, which shrank the
+    estimate to 40 %): the estimate equals the backward-Euler recursion on the measured
+    (quantised) joint angles of every tick."""
+    from twin.teleop.loop import SLAVE_COUNTS_PER_REV
+
+    loop = TeleopLoop(LoopConfig(duration=0.3), _hold_script(DEV.home_pose))
+    loop.inject("ft_nan", 0.1, 0.11)  # trips at 0.1 s, re-arms 100 good ticks later
+    rows = np.concatenate([loop.run(50).copy() for _ in range(3)] + [loop.run(25).copy()])
+    assert loop.watchdog.tripped and loop.watchdog.trips == 1  # t = 0.174: still held
+    c = TELEOP_LAYOUT.column("/slave/joint_state", "position")
+    step = 2 * math.pi / SLAVE_COUNTS_PER_REV
+    theta = np.floor(rows[:, c:c + 6] / step + 0.5) * step
+    tf, dt = loop.slave_ctrl.cfg.tau_f, loop.cfg.control_dt
+    v = np.zeros(6)
+    for k in range(1, len(theta)):
+        v = (tf * v + (theta[k] - theta[k - 1])) / (tf + dt)
+    np.testing.assert_array_equal(loop.slave_ctrl.velocity_estimate, v)
+    assert np.abs(v).max() > 0  # the arm moves: the comparison has something to compare
+
+
+def test_tf_frames_hold_the_poses_of_their_own_stamp(tmp_path):
+    """In the log, a /tf frame equals the pose topic of the same stamp (the Python loop
+    wrote /tf after mj_step2: stamped t + 1 ms, holding the poses of t)."""
+    s = run_scenario("idle", scenarios.parameters("idle", duration=0.2), tmp_path,
+                     progress=False)
+    run = read_run(s["log"])
+    pose = run.series("/slave/pose")
+    tf = run.tf_series("slave_base", "tool")
+    k = np.searchsorted(pose["t"], tf["t"])
+    np.testing.assert_array_equal(pose["t"][k], tf["t"])
+    np.testing.assert_array_equal(pose["pose.position"][k], tf["translation"])
+    np.testing.assert_array_equal(pose["pose.orientation"][k], tf["rotation"])
