@@ -467,3 +467,25 @@ def test_tf_frames_hold_the_poses_of_their_own_stamp(tmp_path):
     np.testing.assert_array_equal(pose["t"][k], tf["t"])
     np.testing.assert_array_equal(pose["pose.position"][k], tf["translation"])
     np.testing.assert_array_equal(pose["pose.orientation"][k], tf["rotation"])
+
+
+def test_speed_event_counts_set_points_not_ticks():
+    """With a set-point every 5 ms, "speed-limited for 20 set-points in a row" fires at the
+    20th limited set-point, 95 ms after the first (the Python loop counted ticks: 19 ms)."""
+    from twin.scenarios.scripts import hold_still
+
+    T = DEV.home_pose.copy()
+    T[0, 3] += 0.04  # the hand holds the stylus off home; scaled 5x the slave must run
+    T[1, 3] += 0.03
+    loop = TeleopLoop(LoopConfig(duration=1.0, command_period=0.005, position_scale=5.0),
+                      hold_still(T))
+    limited = []  # (tick time, limited) at each set-point
+    for k in range(300):
+        loop.run(1)
+        if k % 5 == 0:
+            limited.append((k * 1e-3, loop.slave_ctrl.speed_limited))
+    events = [t for t, _, text in loop.pop_events() if "speed-limited" in text]
+    first = next(t for t, f in limited if f)
+    run = [f for _, f in limited[limited.index((first, True)):]][:20]
+    assert all(run)  # 20 limited set-points in a row from the first one
+    assert events and events[0] == pytest.approx(first + 19 * 0.005, abs=1e-9)
