@@ -9,12 +9,17 @@ import pytest
 from twin.sim import crosscheck, scene
 from twin.sim.models import load_model, model_path
 
-MODELS = ["haptic6dof", "crs_a465", "scene"]
+MODELS = crosscheck.model_names()  # every models/*.xml
 
 
-def test_every_scene_steps_5_s_without_warnings():
-    counts = crosscheck.scenes_step(seconds=5.0, seed=3)
-    assert counts == {name: 0 for name in MODELS}
+def test_the_model_files_are_the_known_ones():
+    """A new model file joins every test below by itself; this lists what there is."""
+    assert {"haptic6dof", "crs_a465", "scene"} <= set(MODELS)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_every_model_file_steps_5_s_without_warnings(name):
+    assert crosscheck.step_model(name, seconds=5.0, seed=3) == 0
 
 
 @pytest.mark.parametrize("name", MODELS)

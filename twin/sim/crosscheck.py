@@ -13,7 +13,7 @@ from twin.kinematics import DEXTEROUS_HALF_EXTENTS, CrsA465, HapticMaster, exp_s
 
 from .fixtures import hold_motors, lock_here, master_with_held_motors, master_with_locked_stylus
 from .master import MasterSim, loop_holding_torques
-from .models import element_id, load_model, model_path
+from .models import MODELS_DIR, element_id, load_model, model_path
 from .slave import SlaveSim
 
 
@@ -191,26 +191,33 @@ def ft_sensor(force=(3.0, -4.0, 12.0), seconds=2.0) -> float:
     return float(np.linalg.norm(reading + R.T @ f) / np.linalg.norm(f))
 
 
-def scenes_step(seconds=5.0, seed=3) -> dict:
-    """Each model file compiles and steps ``seconds`` from its home keyframe under
+def model_names() -> list[str]:
+    """Every model file of the project (models/*.xml), by name."""
+    return sorted(p.stem for p in MODELS_DIR.glob("*.xml"))
+
+
+def step_model(name: str, seconds=5.0, seed=3) -> int:
+    """Compile model ``name`` and step it ``seconds`` from its home keyframe under
     deterministic pseudo-random actuation (a PD about home that saturates at 0.2 rad, plus
-    seeded noise of 10 % of each range); returns the MuJoCo warning count per file (-1 if
-    the state went non-finite)."""
-    out = {}
-    for name in ("haptic6dof", "crs_a465", "scene"):
-        m = load_model(model_path(name))
-        d = mujoco.MjData(m)
-        mujoco.mj_resetDataKeyframe(m, d, 0)
-        rng = np.random.default_rng(seed)
-        lo, hi = m.actuator_ctrlrange.T
-        jnt = m.actuator_trnid[:, 0]
-        qa, va = m.jnt_qposadr[jnt], m.jnt_dofadr[jnt]
-        home = d.qpos[qa].copy()
-        kp = hi / 0.2
-        for _ in range(int(seconds / m.opt.timestep)):
-            u = kp * (home - d.qpos[qa]) - 0.05 * kp * d.qvel[va]
-            d.ctrl[:] = np.clip(u + 0.1 * rng.uniform(lo, hi), lo, hi)
-            mujoco.mj_step(m, d)
-        warnings = int(sum(w.number for w in d.warning))
-        out[name] = warnings if np.all(np.isfinite(d.qpos)) else -1
-    return out
+    seeded noise of 10 % of each range); returns its MuJoCo warning count (-1 if the state
+    went non-finite)."""
+    m = load_model(model_path(name))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(seed)
+    lo, hi = m.actuator_ctrlrange.T
+    jnt = m.actuator_trnid[:, 0]
+    qa, va = m.jnt_qposadr[jnt], m.jnt_dofadr[jnt]
+    home = d.qpos[qa].copy()
+    kp = hi / 0.2
+    for _ in range(int(seconds / m.opt.timestep)):
+        u = kp * (home - d.qpos[qa]) - 0.05 * kp * d.qvel[va]
+        d.ctrl[:] = np.clip(u + 0.1 * rng.uniform(lo, hi), lo, hi)
+        mujoco.mj_step(m, d)
+    warnings = int(sum(w.number for w in d.warning))
+    return warnings if np.all(np.isfinite(d.qpos)) else -1
+
+
+def scenes_step(seconds=5.0, seed=3) -> dict:
+    """:func:`step_model` of every model file: ``{name: warning count}``."""
+    return {name: step_model(name, seconds, seed) for name in model_names()}
