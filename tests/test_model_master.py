@@ -177,3 +177,10 @@ def test_bad_model_file_and_missing_element(tmp_path):
     model = load_model(model_path("haptic6dof"))
     with pytest.raises(ModelError, match=r"master model \(prefix 'm/'\): has no joint named"):
         MasterSim(model, mujoco.MjData(model), prefix="m/")
+
+
+def test_a_misspelt_element_suggests_the_nearest_names():
+    m = load_model(model_path("haptic6dof"))
+    with pytest.raises(ModelError, match=r"has no joint named 'top_wiast_joint'; did you "
+                                         r"mean 'top_waist_joint'"):
+        element_id(m, "joint", "top_wiast_joint")

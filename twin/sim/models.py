@@ -40,5 +40,13 @@ def element_id(model: mujoco.MjModel, kind: str, name: str, source: str = "model
     objtype = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
     i = mujoco.mj_name2id(model, objtype, name)
     if i < 0:
-        raise ModelError(f"{source}: has no {kind} named {name!r}")
+        import difflib
+
+        count = {"joint": model.njnt, "site": model.nsite, "body": model.nbody,
+                 "actuator": model.nu, "sensor": model.nsensor, "equality": model.neq,
+                 "camera": model.ncam}.get(kind, 0)
+        names = [mujoco.mj_id2name(model, objtype, k) or "" for k in range(count)]
+        near = difflib.get_close_matches(name, [n for n in names if n], n=3)
+        hint = f"; did you mean {', '.join(repr(n) for n in near)}?" if near else ""
+        raise ModelError(f"{source}: has no {kind} named {name!r}{hint}")
     return i
