@@ -489,3 +489,22 @@ def test_speed_event_counts_set_points_not_ticks():
     run = [f for _, f in limited[limited.index((first, True)):]][:20]
     assert all(run)  # 20 limited set-points in a row from the first one
     assert events and events[0] == pytest.approx(first + 19 * 0.005, abs=1e-9)
+
+
+def test_mujoco_warnings_are_named_and_counted_across_auto_resets():
+    """A NaN state makes MuJoCo warn and reset the data (zeroing its counters); each such
+    warning is one event naming its mjtWarning, however many resets came before."""
+    loop = TeleopLoop(LoopConfig(duration=0.3), _hold_script(DEV.home_pose))
+    loop.run(50)
+    for _ in range(2):
+        loop.data.qpos[loop.master_sim.motor_qpos[0]] = np.nan
+        loop.run(50)
+        assert np.all(np.isfinite(loop.data.ctrl))
+    texts = [text for _, level, text in loop.pop_events() if text.startswith("simulator")]
+    assert len(texts) == 2 and all("mjWARN_BADQPOS" in t for t in texts)
+    assert loop.stats["mujoco_warnings"] == 2
+
+
+def test_a_deadline_must_be_positive():
+    with pytest.raises(ValueError, match="deadline: must be a positive time"):
+        TeleopLoop(LoopConfig(duration=0.1, deadline=0.0), _hold_script(DEV.home_pose))

@@ -111,6 +111,14 @@ def master_gravity(fn, mgd, geom, q, tau):
         for i in range(3):
             for c in range(dofs.size):
                 G[3 * e + i, c] = jac1[i * nv + dofs[c]] - jac2[i * nv + dofs[c]]
+    for v in G.flat:  # a non-finite reading: no counterbalance (numba's SVD would raise)
+        if not math.isfinite(v):
+            tau[:] = math.nan
+            return
+    for c in range(dofs.size):
+        if not math.isfinite(res[dofs[c]]):
+            tau[:] = math.nan
+            return
     # N: orthonormal basis of the admissible rates (null space of G), as admissible_basis()
     _, sv, vt = np.linalg.svd(G)
     top = sv[0] if sv.size and sv[0] > 1.0 else 1.0

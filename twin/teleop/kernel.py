@@ -56,8 +56,9 @@ from .safety import watchdog_check
 (LS_TICK, LS_VIOLATION_MAX, LS_SATURATED_TICKS, LS_UNREACHABLE_TICKS, LS_REJECTED,
  LS_MJ_WARNINGS, LS_SPEED_EVENTS, LS_TARED, LS_FT_SATURATED, LS_SATURATED, LS_SPEED_RUN,
  LS_UNREACHABLE, LS_OVER_RMS, LS_NOISE_CURSOR, LS_EVENTS, LS_TIME) = range(16)
-LS_WARN0 = 16  # seven slots: the MuJoCo warning counters seen so far, one per mjtWarning
-LS_SIZE = LS_WARN0 + 8
+LS_ENCODER_ERROR = 16  # the encoders could not be read last tick
+LS_DROPPED = 17  # events that did not fit this block's buffer
+LS_SIZE = 18
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -139,6 +140,8 @@ def _event(ev, ls, t, code, a, b):
         ev[k, 2] = a
         ev[k, 3] = b
         ls[LS_EVENTS] = k + 1
+    else:  # counted, and reported once per block by the loop
+        ls[LS_DROPPED] += 1.0
 
 
 @njit
@@ -197,8 +200,9 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     status = encoder_read(enc_p, enc_s, angles, counts)
     for i in range(7):
         tk[TK_COUNTS + i] = float(counts[i]) if status >= 0 else math.nan
-    if status < 0:
+    if status < 0 and ls[LS_ENCODER_ERROR] == 0.0:  # an event when the fault starts
         _event(ev, ls, t, EV_ENCODER, status, 0)
+    ls[LS_ENCODER_ERROR] = 1.0 if status < 0 else 0.0
     step = lp[LP_SLAVE_STEP]
     for i in range(6):
         tk[TK_QS + i] = np.floor(qpos[s_qpos[i]] / step + 0.5) * step
@@ -226,8 +230,8 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
 
 @njit
 def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
-    """Both controllers on this tick's readings; fills the commands of ``tk``, returns the
-    slave pose command ``T_cmd`` in ``sc[8]``."""
+    """Both controllers on this tick's readings; fills the commands of ``tk`` and the slave
+    pose command ``T_cmd`` (``sc[10]``)."""
     enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
     (mgeom, mprm, mlimit, mlast, R_map, T_home, T_ready, R_6_ft, p_6_ft, sgeom, slim, swt,
      sprm, sst, smp, sms, smg, smc) = ctl
@@ -440,13 +444,16 @@ def record(fn, lp, ls, mjb, idx, ctl, tk, sc, row):
 
 @njit
 def _mujoco_warnings(t, ls, warn, ev):
-    """New MuJoCo warnings since the last tick, one event per kind (mjtWarning index)."""
+    """New MuJoCo warnings of this tick, one event per kind (mjtWarning index) with its
+    count.  The loop consumes MuJoCo's counters (sets them back to zero): an auto-reset
+    (mj_resetData) zeroes them too and then counts its own warning as 1, which a running
+    comparison would miss on the second reset."""
     for w in range(warn.size):
         n = float(warn[w])
-        if n > ls[LS_WARN0 + w]:
-            _event(ev, ls, t, EV_MUJOCO_WARNING, w, n - ls[LS_WARN0 + w])
-            ls[LS_MJ_WARNINGS] += n - ls[LS_WARN0 + w]
-            ls[LS_WARN0 + w] = n
+        if n > 0.0:
+            _event(ev, ls, t, EV_MUJOCO_WARNING, w, n)
+            ls[LS_MJ_WARNINGS] += n
+            warn[w] = 0
 
 
 @njit
@@ -471,6 +478,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     sc = scratch()
     tk = np.zeros(TK_SIZE)
     ls[LS_EVENTS] = 0.0
+    ls[LS_DROPPED] = 0.0
     t = ls[LS_TIME]
     warn = mjb[10]
     every = int(lp[LP_COMMAND_EVERY])

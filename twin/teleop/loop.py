@@ -62,8 +62,6 @@ BLOCK_TICKS = 50
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
 
-_MJ_WARNINGS = ("mjWARN_INERTIA", "mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL", "mjWARN_VGEOMFULL",
-                "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
 
 
 @dataclass
@@ -123,6 +121,9 @@ class TeleopLoop:
         self.scene = Scene.load(cfg.table, hand_mass=cfg.grip.hand_mass if script else 0.0)
         self.model, self.data = self.scene.model, self.scene.data
         m, d = self.model, self.data
+        if cfg.deadline is not None and not (math.isfinite(cfg.deadline) and cfg.deadline > 0):
+            raise ValueError(f"deadline: must be a positive time in s or None, got "
+                             f"{cfg.deadline!r}")
         if abs(m.opt.timestep - cfg.control_dt) > 1e-12:
             raise ValueError(f"control_dt: {cfg.control_dt} s differs from the scene's "
                              f"physics step {m.opt.timestep} s")
@@ -224,7 +225,7 @@ class TeleopLoop:
         self._lp = lp
         self._ls = np.zeros(K.LS_SIZE)
         self._ls[K.LS_TIME] = d.time
-        self._ls[K.LS_WARN0:K.LS_WARN0 + len(d.warning.number)] = d.warning.number
+        d.warning.number[:] = 0  # the loop consumes MuJoCo's counters, tick by tick
         self.rows = np.zeros((BLOCK_TICKS, TELEOP_LAYOUT.width))
         self._ev = np.zeros((4 * BLOCK_TICKS + 16, 4))
         self._noise = np.zeros((0, 6))
@@ -292,6 +293,10 @@ class TeleopLoop:
         ts = self._block_times(n)
         if self.operator is not None:
             T, tw, act = _script_block(self.script, ts)
+            if np.shape(T) != (n, 4, 4) or np.shape(tw) != (n, 6) or np.shape(act) != (n,):
+                raise ValueError(f"script: batch() of {n} times must return (T ({n}, 4, 4), "
+                                 f"twist ({n}, 6), active ({n},)), got shapes "
+                                 f"{np.shape(T)}, {np.shape(tw)}, {np.shape(act)}")
             op = (self._op_prm, np.ascontiguousarray(T), np.ascontiguousarray(tw),
                   np.ascontiguousarray(act, dtype=float), self._op_sc, self._op_wrench)
         else:
@@ -302,6 +307,9 @@ class TeleopLoop:
                 push = np.ascontiguousarray(self.push.batch(ts), dtype=float)
             else:
                 push = np.array([np.asarray(self.push.force(t), float) for t in ts.tolist()])
+            if push.shape != (n, 3):
+                raise ValueError(f"push: {n} times must give forces of shape ({n}, 3), got "
+                                 f"{push.shape}")
         else:
             push = self._no_push
         self._refill_noise(n)
@@ -322,6 +330,10 @@ class TeleopLoop:
 
     def _events_to_text(self) -> None:
         n = int(self._ls[K.LS_EVENTS])
+        if self._ls[K.LS_DROPPED]:
+            self.events.append((float(self._ls[K.LS_TIME]), "warning",
+                                f"loop: {int(self._ls[K.LS_DROPPED])} more events in this "
+                                "block did not fit its event buffer"))
         if not n:
             return
         for t, code, a, b in self._ev[:n].tolist():
@@ -367,7 +379,12 @@ def _event_text(code: int, a: float, b: float) -> tuple[str, str]:
     if code == K.EV_DRIVE_SATURATED:
         return "warning", "master: drive saturated"
     if code == K.EV_MUJOCO_WARNING:
-        name = _MJ_WARNINGS[int(a)] if 0 <= int(a) < len(_MJ_WARNINGS) else f"warning {int(a)}"
+        import mujoco
+
+        try:
+            name = mujoco.mjtWarning(int(a)).name
+        except ValueError:
+            name = f"warning {int(a)}"
         return "error", (f"simulator: MuJoCo {name} x{int(b)} this tick (unstable or "
                          "non-finite state)")
     if code == K.EV_ENCODER:
