@@ -20,7 +20,7 @@ import numpy as np
 import twin.teleop.kernel as K
 from twin import scenarios
 from twin._jit import njit
-from twin.sim._mjc import ccall
+from twin.sim._mjc import F_STEP1, F_STEP2, ccall
 from twin.sim.scene import Scene
 from twin.teleop.loop import BLOCK_TICKS, TeleopLoop
 
@@ -39,7 +39,7 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
     ts = sc[20]
     for k in range(n):
         c0 = K._clock(fn, ts)
-        ccall(fn[0], (m_addr, d_addr))
+        ccall(fn[F_STEP1], (m_addr, d_addr))
         c1 = K._clock(fn, ts)
         tick = int(ls[K.LS_TICK])
         K.sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
@@ -53,7 +53,7 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
         c5 = K._clock(fn, ts)
         K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
         c6 = K._clock(fn, ts)
-        ccall(fn[1], (m_addr, d_addr))
+        ccall(fn[F_STEP2], (m_addr, d_addr))
         c7 = K._clock(fn, ts)
         t = t + lp[K.LP_DT]
         K._mujoco_warnings(t, ls, mjb[10], ev)

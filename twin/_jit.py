@@ -16,7 +16,7 @@ Cache validity: numba invalidates a cached function when *its own* file changes,
 kernel it calls (from another file, compiled into it) does, so an edited kinematics kernel
 would leave the loop's cached machine code stale.  The cache therefore lives in a directory
 named by a hash of every source file of the package (``twin/__pycache__/numba-HASH``): any
-edit starts a fresh cache (the first run after it compiles again, about a minute for the
+edit starts a fresh cache (the first run after it compiles again, one to three minutes for the
 loop).  ``NUMBA_CACHE_DIR``, if set by the user, wins.  This module must be imported before
 numba (every kernel module imports it first).
 """

@@ -248,7 +248,8 @@ class SlaveController:
         self.kernel_params = np.concatenate([
             self.kp, self.kd, np.asarray(cfg.max_speed, float),
             np.asarray(cfg.torque_limit, float),
-            [cfg.tau_f, self.dt, self.period, float(bool(cfg.gravity_ff)),
+            [cfg.tau_f, self.dt, self.period,
+             float(bool(cfg.gravity_ff) and gravity is not None),
              1.0 if cfg.smoothing == "sigmoid" else 0.0]])
         self.kernel_state = np.zeros(SLAVE_STATE_SIZE)
         q0 = np.array(q0 if q0 is not None else [0, np.pi / 2, 0, 0, -np.pi / 2, 0.0], float)
@@ -300,9 +301,6 @@ class SlaveController:
         tau_g = (np.asarray(self.gravity(theta), float)
                  if self.cfg.gravity_ff and self.gravity is not None else self._zero6)
         prm = self.kernel_params
-        if self.cfg.gravity_ff and self.gravity is None:
-            prm = prm.copy()
-            prm[27] = 0.0
         tau = np.empty(6)
         sm = self.smoother
         slave_torques(prm, self.kernel_state, sm.kernel_params, sm.start, sm.goal, sm.scalars,

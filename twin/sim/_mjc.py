@@ -104,3 +104,8 @@ class _Addresses:
 
 
 MJ = _Addresses()
+
+#: Positions of the C functions in ``MJ.table()``, for the kernels (module constants, so
+#: numba compiles them in).
+(F_STEP1, F_STEP2, F_KINEMATICS, F_COMPOS, F_RNE, F_JAC, F_OBJECT_VELOCITY, F_MAT2QUAT,
+ F_QUAT2VEL, F_CLOCK) = range(len(_Addresses.NAMES) + 1)

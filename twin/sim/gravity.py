@@ -35,12 +35,10 @@ import numpy as np
 from twin._jit import njit
 from twin.kinematics._master_kernels import fivebar_elbows, fivebar_forward, master_wrist_angles
 
-from ._mjc import MJ, ccall
+from ._mjc import F_COMPOS, F_JAC, F_KINEMATICS, F_RNE, MJ, ccall
 from .master import MasterSim
 from .models import load_model, model_path
 from .slave import SlaveSim
-
-_F_KIN, _F_COMPOS, _F_RNE, _F_JAC = 2, 3, 4, 5  # positions in twin.sim._mjc.MJ.table()
 
 
 @njit
@@ -48,9 +46,9 @@ def slave_gravity(fn, gsd, q, tau):
     m_addr, d_addr, qpos, q_adr, dof_adr, res = gsd
     for i in range(6):
         qpos[q_adr[i]] = q[i]
-    ccall(fn[_F_KIN], (m_addr, d_addr))
-    ccall(fn[_F_COMPOS], (m_addr, d_addr))
-    ccall(fn[_F_RNE], (m_addr, d_addr, 0, res.ctypes.data))  # flg_acc = 0: bias forces
+    ccall(fn[F_KINEMATICS], (m_addr, d_addr))
+    ccall(fn[F_COMPOS], (m_addr, d_addr))
+    ccall(fn[F_RNE], (m_addr, d_addr, 0, res.ctypes.data))  # flg_acc = 0: bias forces
     for i in range(6):
         tau[i] = res[dof_adr[i]]
 
@@ -92,9 +90,9 @@ def master_gravity(fn, mgd, geom, q, tau):
         inertia[:] = body_inertia[hand]
         body_mass[hand] = 0.0
         body_inertia[hand, :] = 0.0
-    ccall(fn[_F_KIN], (m_addr, d_addr))
-    ccall(fn[_F_COMPOS], (m_addr, d_addr))
-    ccall(fn[_F_RNE], (m_addr, d_addr, 0, res.ctypes.data))
+    ccall(fn[F_KINEMATICS], (m_addr, d_addr))
+    ccall(fn[F_COMPOS], (m_addr, d_addr))
+    ccall(fn[F_RNE], (m_addr, d_addr, 0, res.ctypes.data))
     if hand >= 0:
         body_mass[hand] = mass
         body_inertia[hand, :] = inertia
@@ -107,7 +105,7 @@ def master_gravity(fn, mgd, geom, q, tau):
                             + xmat[b, 3 * i + 1] * eq_data[e, 3 * side + 1]
                             + xmat[b, 3 * i + 2] * eq_data[e, 3 * side + 2])
             jac = jac1 if side == 0 else jac2
-            ccall(fn[_F_JAC], (m_addr, d_addr, jac.ctypes.data, 0, point.ctypes.data, b))
+            ccall(fn[F_JAC], (m_addr, d_addr, jac.ctypes.data, 0, point.ctypes.data, b))
         for i in range(3):
             for c in range(dofs.size):
                 G[3 * e + i, c] = jac1[i * nv + dofs[c]] - jac2[i * nv + dofs[c]]

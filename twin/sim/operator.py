@@ -31,9 +31,8 @@ import numpy as np
 
 from twin._jit import njit
 
-from ._mjc import MJ, ccall
+from ._mjc import F_MAT2QUAT, F_OBJECT_VELOCITY, F_QUAT2VEL, MJ, ccall
 
-_F_OBJVEL, _F_MAT2QUAT, _F_QUAT2VEL = 6, 7, 8  # positions in twin.sim._mjc.MJ.table()
 _MJOBJ_SITE = 6  # mujoco.mjtObj.mjOBJ_SITE
 
 
@@ -71,7 +70,7 @@ def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, x
             body_inertia[hand, :] = 0.0
         return
     vel, quat, rv, RR = sc
-    ccall(fn[_F_OBJVEL], (m_addr, d_addr, _MJOBJ_SITE, handle, vel.ctypes.data, 0))
+    ccall(fn[F_OBJECT_VELOCITY], (m_addr, d_addr, _MJOBJ_SITE, handle, vel.ctypes.data, 0))
     Rb = site_xmat[sb].reshape((3, 3))  # {B} in the world
     R = site_xmat[handle].reshape((3, 3))
     p = site_xpos[handle]
@@ -87,8 +86,8 @@ def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, x
                 - prm[4] * prm[5 + i])
     # rotation vector of R_goal R^T (MuJoCo's C routines)
     RR[:] = np.dot(R_goal, R.T).ravel()
-    ccall(fn[_F_MAT2QUAT], (quat.ctypes.data, RR.ctypes.data))
-    ccall(fn[_F_QUAT2VEL], (rv.ctypes.data, quat.ctypes.data, 1.0))
+    ccall(fn[F_MAT2QUAT], (quat.ctypes.data, RR.ctypes.data))
+    ccall(fn[F_QUAT2VEL], (rv.ctypes.data, quat.ctypes.data, 1.0))
     for i in range(3):
         m[i] = prm[2] * rv[i] + prm[3] * (w_hand[i] - vel[i])
     r0 = p[0] - xipos[body, 0]
@@ -116,7 +115,8 @@ class Operator:
         self.script = script
         self.body = master.body_stylus
         self.hand_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "operator_hand")
-        self._sc = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
+        #: The kernel's work arrays (vel, quat, rotvec, R_goal R^T), shared with the loop.
+        self.kernel_scratch = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
         self.fn = np.array(MJ.table(), dtype=np.uint64)
         self.wrench_B = np.zeros(6)  # the last grip wrench on the stylus, in {B} (N, N m)
 
@@ -140,4 +140,4 @@ class Operator:
                        self.kernel_params(), self.kernel_ints(), d.site_xpos, d.site_xmat,
                        d.xipos, d.xfrc_applied, m.body_mass, m.body_inertia,
                        target is not None, np.ascontiguousarray(T_hand, dtype=float),
-                       np.ascontiguousarray(twist, dtype=float), self._sc, self.wrench_B)
+                       np.ascontiguousarray(twist, dtype=float), self.kernel_scratch, self.wrench_B)

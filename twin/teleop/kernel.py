@@ -46,7 +46,7 @@ from twin.hardware._kernels import (
 )
 from twin.kinematics._crs_kernels import crs_forward
 from twin.log.ticks import TELEOP_LAYOUT as _L
-from twin.sim._mjc import ccall
+from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall
 from twin.sim.gravity import master_gravity, slave_gravity
 from twin.sim.operator import operator_apply
 
@@ -62,9 +62,8 @@ LS_SIZE = 18
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
- LP_SCALE, LP_SPEED_EVENT, LP_TARE_SAMPLES, LP_REARM, LP_HAS_OPERATOR, LP_HAS_PUSH,
- LP_GRAVITY_FF) = range(13)
-LP_SIZE = 13
+ LP_SCALE, LP_SPEED_EVENT, LP_TARE_SAMPLES, LP_REARM, LP_HAS_OPERATOR, LP_HAS_PUSH) = range(12)
+LP_SIZE = 12
 
 # -- event codes (column 1 of the event buffer; columns: t, code, a, b) -------------------------
 EV_FT_SATURATED = 1
@@ -98,19 +97,16 @@ TK_T = 0
 TK_COUNTS = 1  # 7, float64 (NaN when the encoders could not be read)
 TK_QS = 8  # 6 slave joint readings (rad)
 TK_FT = 14  # 6 F/T reading (NaN when the raw sample was not finite)
-TK_QM = 20  # 7 decoded master angles
-TK_WCMD = 27  # 6 rendered wrench
-TK_TAU = 33  # 7 master torques commanded
-TK_TAU_S = 40  # 6 slave torques
-TK_CURRENT = 46  # 7 drive currents delivered
-TK_VOLTAGE = 53  # 7 drive voltages signed by DIR
-TK_TAU_M = 60  # 7 motor torques applied
-TK_PRODUCED = 67
-TK_VALID = 68
-TK_OK = 69
-TK_CTRL_S = 70
-TK_VIOLATION = 71
-TK_SIZE = 72
+TK_WCMD = 20  # 6 rendered wrench
+TK_TAU = 26  # 7 master torques commanded
+TK_TAU_S = 33  # 6 slave torques
+TK_CURRENT = 39  # 7 drive currents delivered
+TK_VOLTAGE = 46  # 7 drive voltages signed by DIR
+TK_TAU_M = 53  # 7 motor torques applied
+TK_PRODUCED = 60  # the controllers produced their commands in time
+TK_OK = 61  # the watchdog let them through
+TK_CTRL_S = 62  # wall time of sense + control + guard + drives (s)
+TK_SIZE = 63
 
 # columns of the row
 _C_MJ = _L.column("/master/joint_state", "position")
@@ -126,9 +122,6 @@ _C_VIOL = _L.column("/closure", "violation_max")
 _C_STYLUS = _L.column("/master/stylus", "pose.position")
 _C_TIMING = _L.column("/loop/timing", "controller_s")
 
-# MuJoCo function table (twin.sim._mjc.MJ.table() order)
-_F_STEP1, _F_STEP2, _F_KIN, _F_COMPOS, _F_RNE, _F_JAC, _F_OBJVEL, _F_MAT2QUAT, _F_QUAT2VEL, \
-    _F_CLOCK = range(10)
 
 
 @njit
@@ -146,7 +139,7 @@ def _event(ev, ls, t, code, a, b):
 
 @njit
 def _clock(fn, ts):
-    ccall(fn[_F_CLOCK], (1, ts.ctypes.data))
+    ccall(fn[F_CLOCK], (1, ts.ctypes.data))
     return float(ts[0]) + float(ts[1]) * 1e-9
 
 
@@ -164,7 +157,7 @@ def _pose_to_row(fn, row, col, R, p, scratch9, quat):
     for i in range(3):
         for j in range(3):
             scratch9[3 * i + j] = R[i, j]
-    ccall(fn[_F_MAT2QUAT], (quat.ctypes.data, scratch9.ctypes.data))
+    ccall(fn[F_MAT2QUAT], (quat.ctypes.data, scratch9.ctypes.data))
     row[col] = p[0]
     row[col + 1] = p[1]
     row[col + 2] = p[2]
@@ -287,18 +280,16 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
             _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
             ls[LS_SPEED_EVENTS] += 1.0
-    if lp[LP_GRAVITY_FF] != 0.0:
+    if sprm[27] != 0.0:  # the slave's gravity feed-forward is on (slave.py param layout)
         slave_gravity(fn, gsd, qs, tau_gs)
     slave_torques(sprm, sst, smp, sms, smg, smc, qs, t, tau_gs, tau_s)
     if _fault(flt, FAULT_MASTER_TAU_NAN, t):
         tau[:] = math.nan
     for i in range(7):
-        tk[TK_QM + i] = q[i]
         tk[TK_TAU + i] = tau[i]
     for i in range(6):
         tk[TK_WCMD + i] = wcmd[i]
         tk[TK_TAU_S + i] = tau_s[i]
-    tk[TK_VALID] = 1.0 if valid else 0.0
     elapsed = _clock(fn, sc[20]) - t0
     in_time = lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]
     tk[TK_PRODUCED] = 1.0 if in_time and not _fault(flt, FAULT_MISSED_TICK, t) else 0.0
@@ -483,7 +474,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     warn = mjb[10]
     every = int(lp[LP_COMMAND_EVERY])
     for k in range(n):
-        ccall(fn[_F_STEP1], (m_addr, d_addr))
+        ccall(fn[F_STEP1], (m_addr, d_addr))
         tick = int(ls[LS_TICK])
         t0 = _clock(fn, sc[20])  # the controller's time: sense + control + guard + drives
         sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
@@ -492,7 +483,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
         guard(t, lp, ls, wd, tk, ev)
         actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0)
         record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
-        ccall(fn[_F_STEP2], (m_addr, d_addr))
+        ccall(fn[F_STEP2], (m_addr, d_addr))
         t = t + lp[LP_DT]  # what mj_step2 does to d.time
         _mujoco_warnings(t, ls, warn, ev)
         ls[LS_TICK] = tick + 1

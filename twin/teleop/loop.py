@@ -221,7 +221,6 @@ class TeleopLoop:
         lp[K.LP_REARM] = self.watchdog.rearm_ticks
         lp[K.LP_HAS_OPERATOR] = 1.0 if self.operator else 0.0
         lp[K.LP_HAS_PUSH] = 1.0 if self.push else 0.0
-        lp[K.LP_GRAVITY_FF] = 1.0 if cfg.slave.gravity_ff else 0.0
         self._lp = lp
         self._ls = np.zeros(K.LS_SIZE)
         self._ls[K.LS_TIME] = d.time
@@ -231,7 +230,9 @@ class TeleopLoop:
         self._noise = np.zeros((0, 6))
         self._noisy = bool(np.any(self.ft.noise_std > 0))
         op_prm = self.operator.kernel_params() if self.operator else np.zeros(8)
-        self._op_sc = (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9))
+        # the operator's own scratch and last grip wrench (the kernel writes them)
+        self._op_sc = (self.operator.kernel_scratch if self.operator
+                       else (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9)))
         self._op_wrench = self.operator.wrench_B if self.operator else np.zeros(6)
         self._op_prm = op_prm
         self._faults = np.zeros((8, 3))
