@@ -49,3 +49,29 @@ def test_kernel_unit_tests_pass_without_jit():
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                         *files], env=_env(), cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+
+
+def test_every_module_with_cached_kernels_keys_the_cache():
+    # The cache directory is named by a hash of the sources kernels are compiled from; a
+    # module with kernels (or read by one) left out of it would leave stale machine code.
+    import ast
+
+    from twin import _jit
+
+    pkg = ROOT / "twin"
+    for path in sorted(pkg.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                 and n.module in ("twin._jit", "_jit") for a in n.names}
+        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        rel = path.relative_to(pkg)
+        if "njit" in names:
+            assert _jit._compiled_in(rel), f"{rel} defines cached kernels but is not hashed"
+        if rel.as_posix() == "teleop/kernel.py":
+            for m in mods:  # every module the loop kernel imports from is hashed
+                if m.startswith("twin."):
+                    dep = Path(*m.split(".")[1:])
+                    dep = dep.with_suffix(".py") if (pkg / dep.with_suffix(".py")).exists() \
+                        else dep / "__init__.py"
+                    assert _jit._compiled_in(dep), f"{dep} is read by the loop kernel"
+    assert not _jit._compiled_in(Path("report/plots.py"))

@@ -15,10 +15,11 @@ Options, and why:
 Cache validity: numba invalidates a cached function when *its own* file changes, not when a
 kernel it calls (from another file, compiled into it) does, so an edited kinematics kernel
 would leave the loop's cached machine code stale.  The cache therefore lives in a directory
-named by a hash of every source file of the package (``twin/__pycache__/numba-HASH``): any
-edit starts a fresh cache (the first run after it compiles again, one to three minutes for the
-loop).  ``NUMBA_CACHE_DIR``, if set by the user, wins.  This module must be imported before
-numba (every kernel module imports it first).
+named by a hash of every source file that kernels are compiled from or read constants of
+(``twin/__pycache__/numba-HASH``; the CLI, design, report, render and most of the log are
+left out, see ``_compiled_in``): an edit of those starts a fresh cache (the first run after
+it compiles again, one to three minutes for the loop).  ``NUMBA_CACHE_DIR``, if set by the
+user, wins.  This module must be imported before numba (every kernel module imports it first).
 """
 
 from __future__ import annotations
@@ -30,11 +31,31 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parent
 
 
+# Sources that no kernel compiles in (no ``njit`` code, no constant a kernel reads): editing
+# them keeps the cache.  Everything else counts, including modules whose constants a kernel
+# freezes at compile time (``twin.log.ticks``'s layout, the kinematics' parameters).
+_NOT_COMPILED_DIRS = ("design", "render", "report")
+_NOT_COMPILED_FILES = ("cli.py", "check.py", "_outputs.py")
+_COMPILED_IN_PARTLY = {"log": ("_kernels.py", "ticks.py"), "scenarios": ("scripts.py",)}
+
+
+def _compiled_in(rel: Path) -> bool:
+    parts = rel.parts
+    if len(parts) == 1:
+        return parts[0] not in _NOT_COMPILED_FILES
+    if parts[0] in _NOT_COMPILED_DIRS:
+        return False
+    keep = _COMPILED_IN_PARTLY.get(parts[0])
+    return keep is None or (len(parts) == 2 and parts[1] in keep)
+
+
 def _source_hash() -> str:
     h = hashlib.sha1()
     for path in sorted(_PACKAGE.rglob("*.py")):
-        h.update(str(path.relative_to(_PACKAGE)).encode())
-        h.update(path.read_bytes())
+        rel = path.relative_to(_PACKAGE)
+        if _compiled_in(rel):
+            h.update(str(rel).encode())
+            h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 
