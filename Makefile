@@ -53,3 +53,12 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) renders .pytest_cache .hypothesis
+
+# The pictures in models/*.md (models/images/, committed): each model file at its `home`
+# keyframe, rendered offscreen by twin.render.model.
+.PHONY: model-pictures
+model-pictures: $(STAMP)
+	mkdir -p models/images
+	MUJOCO_GL=egl $(BIN)/python -m twin.render.model models/haptic6dof.xml --out models/images/haptic6dof.png --azimuth 60 --elevation -25
+	MUJOCO_GL=egl $(BIN)/python -m twin.render.model models/crs_a465.xml --out models/images/crs_a465.png --azimuth 120 --elevation -20
+	MUJOCO_GL=egl $(BIN)/python -m twin.render.model models/scene.xml --out models/images/scene.png --azimuth 110 --elevation -30
