@@ -32,6 +32,7 @@ from twin.log import (
     fox,
     read_run,
 )
+from twin.log.fox import round_view
 from twin.log.golden import golden_names, load_golden, rows_from_arrays
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -318,8 +319,8 @@ def test_foxglove_topics_decode_against_their_schemas_and_match_the_rows(tmp_pat
     assert run.channels["/slave/joint_state"] == "foxglove.JointStates"
     assert run.channels["/slave/wrench"] == "twin.Wrench"
     assert set(run.channels) == {"/ticks", "/events", "/tf", *PUBLISHED}
-    published = rows[::10]  # 100 Hz: the first row of every 10 ms
-    t_ns = [round(t * 1e9) for t in published[:, 0]]
+    t_ns = [round(t * 1e9) for t in rows[::10, 0]]  # 100 Hz: the first row of every 10 ms
+    published = round_view(rows[::10])  # the Foxglove copies carry float32 precision
     for topic in PUBLISHED:
         tl = L.topic(topic)
         cls = _classes(run, topic)
@@ -407,7 +408,7 @@ def test_foxglove_encoding_is_foxglove_sdk_s(tmp_path):
     def quat(c):
         return Quaternion(x=r[c], y=r[c + 1], z=r[c + 2], w=r[c + 3])
 
-    for r, tn, msgs in zip(rows, t_ns, ref, strict=True):
+    for r, tn, msgs in zip(round_view(rows), t_ns, ref, strict=True):  # float32 precision
         ts = Timestamp(*divmod(tn, 10**9))
         c = L.column("/master/pose", "pose.position")
         assert msgs[0] == PoseInFrame(timestamp=ts, frame_id="master_base",
@@ -790,3 +791,22 @@ def test_twin_log_imports_no_simulator_and_reading_no_compiler(tmp_path):
         assert not bad, bad
     """, tmp_path)
     assert result.returncode == 0, result.stderr
+
+
+def test_foxglove_copies_are_the_values_at_float32_precision():
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.standard_normal(1000) * 10.0 ** rng.integers(-12, 12, 1000),
+                        [0.0, -0.0, np.inf, -np.inf, np.nan, 1e300, -1e-300,
+                         np.finfo(np.float64).max]])
+    r = round_view(x)
+    finite = np.isfinite(x)
+    assert np.array_equal(np.isnan(r), np.isnan(x)) and np.array_equal(r[~finite & ~np.isnan(x)],
+                                                                       x[~finite & ~np.isnan(x)])
+    assert np.all(np.abs(r[finite] - x[finite]) <= np.abs(x[finite]) * 2.0 ** -24)
+    assert np.all(np.signbit(r) == np.signbit(x))
+    low = r[finite][:-1].view(np.uint64) & np.uint64((1 << 29) - 1)  # all but the max double
+    assert np.all(low == 0)
+    normal = finite & (np.abs(x) > 1e-30) & (np.abs(x) < 1e30)  # where float32 has the range
+    assert np.array_equal(r[normal], x[normal].astype(np.float32).astype(np.float64))
+    assert r[-1] == x[-1]  # rounding would carry to inf: kept
+

@@ -31,6 +31,11 @@ _63 = np.uint64(63)
 _52 = np.uint64(52)
 _1022 = np.uint64(1022)
 _FF = np.uint64(0xFF)
+# Foxglove copies at float32 precision (see twin.log.fox.round_view): +half ulp, then the low
+# 29 significand bits cleared; exponents all ones (inf, NaN) or reached by the carry are kept
+_HALF29 = np.uint64(1 << 28)
+_KEEP29 = np.uint64(0xFFFFFFFFE0000000)
+_EXP = np.uint64(0x7FF0000000000000)
 
 
 @njit(nogil=True)
@@ -277,6 +282,7 @@ def block_records(state, rows, mode, ref, h, rate, last_k, ticks_cid, template, 
     ts = np.empty(24, dtype=np.uint8)
     vals = np.empty(1)
     vbytes = vals.view(np.uint8)
+    vbits = vals.view(np.uint64)
     for i in range(rows.shape[0]):
         k = np.int64(np.floor(rows[i, 0] * rate + 1e-6))
         if k <= last_k[0]:
@@ -285,6 +291,11 @@ def block_records(state, rows, mode, ref, h, rate, last_k, ticks_cid, template, 
         row[:] = template
         for s in range(slot_off.shape[0]):
             vals[0] = rows[i, slot_col[s]]
+            u = vbits[0]
+            if (u & _EXP) != _EXP:
+                r = (u + _HALF29) & _KEEP29
+                if (r & _EXP) != _EXP:
+                    vbits[0] = r
             o = slot_off[s]
             for b in range(8):
                 row[o + b] = vbytes[b]

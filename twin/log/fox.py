@@ -28,7 +28,7 @@ import numpy as np
 from .ticks import TickLayout
 
 __all__ = ["FoxgloveTopics", "SCHEMAS", "encode_log", "decode_log", "parse_message",
-           "timestamp_field"]
+           "round_view", "timestamp_field"]
 
 _D = struct.Struct("<d")
 
@@ -255,6 +255,26 @@ class _Topic:
     tail: _Template  # the message after its timestamp field
 
 
+_HALF29 = np.uint64(1 << 28)
+_KEEP29 = np.uint64(0xFFFFFFFFE0000000)
+_EXP = np.uint64(0x7FF0000000000000)
+
+
+def round_view(values: np.ndarray) -> np.ndarray:
+    """``values`` (float64) rounded to float32 precision, kept in float64's range: what the
+    Foxglove-facing topics carry (the exact values are in ``/ticks``).
+
+    24 significant bits (7 decimal digits: 0.06 um at 1 m, 1e-7 rad) are plenty for a
+    viewer, and the 29 cleared low bits are what made the copies cost 7 bytes a double after
+    zstd.  Rounding is to nearest, ties away from zero; inf and NaN, and a value the
+    rounding would carry to inf, are kept as they are.
+    """
+    u = np.ascontiguousarray(values, dtype=np.float64).view(np.uint64)
+    r = (u + _HALF29) & _KEEP29
+    keep = ((u & _EXP) == _EXP) | ((r & _EXP) == _EXP)
+    return np.where(keep, u, r).view(np.float64)
+
+
 class FoxgloveTopics:
     """Encodes the Foxglove-facing messages of published rows.
 
@@ -344,7 +364,7 @@ class FoxgloveTopics:
         m = len(rows)
         buf = np.tile(self._template, (m, 1))
         if self._columns.size:
-            vals = np.ascontiguousarray(rows[:, self._columns])
+            vals = round_view(np.ascontiguousarray(rows[:, self._columns]))
             buf[:, self._bytes] = vals.view(np.uint8).reshape(m, -1)
         b = self._bounds
         nt = len(self.topics)
