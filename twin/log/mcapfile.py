@@ -13,7 +13,10 @@ for Foxglove and ``mcap``'s seeking reader, and ``tests/test_log.py`` reads ever
 with ``mcap``'s own readers too.
 
 The scanner reads a file front to back without the summary, so a file cut anywhere (a killed
-writer) reads up to its last complete record; chunks are CRC-checked.
+writer) reads up to its last complete record; chunks are CRC-checked, and so are the data
+section (its DataEnd record) and the summary (the footer) of a finished file.  It tells a cut
+file (``Scan.truncated``) from a damaged one (``Scan.corrupt``: a chunk failing its CRC, bytes
+that are no record), and reads neither past the damage nor anything it cannot check.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import zstandard
 
-__all__ = ["MAGIC", "McapWriter", "Scan", "scan"]
+__all__ = ["MAGIC", "Channel", "McapWriter", "Scan", "scan"]
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -262,6 +265,25 @@ def _message_indexes(cid, t, off, n, base, out, chan_off, counts, span) -> int:
 
 
 # ---------------------------------------------------------------------- scanning
+#
+# What a file can look like, and what the scanner makes of it:
+#
+# - finished: ... DataEnd, summary, footer, closing magic.  The DataEnd record's CRC covers
+#   the whole data section and the footer's CRC the summary, so any flipped byte is found.
+# - killed or cut (a prefix of a file): the records up to the cut are read, the cut record is
+#   dropped; ``truncated``.  A tail of zero bytes (pages a crash left unwritten) is a cut too.
+# - damaged (a chunk that fails its CRC, a record that is no record, a record running past the
+#   end of a file that ends with the closing magic): reading stops there; ``corrupt`` says
+#   what and where.  Everything before it is as written (chunks are CRC-checked; the records
+#   outside chunks of an unfinished file have no CRC in MCAP).
+
+#: The opcodes ``McapWriter`` puts in the data section; in a file whose header names this
+#: writer (``twin.log format ...``) any other opcode there is damage, not a record to skip.
+_TWIN_DATA_OPS = frozenset({HEADER, SCHEMA, CHANNEL, METADATA, CHUNK, MESSAGE_INDEX, DATA_END})
+_KNOWN_OPS = frozenset(range(1, 0x10))
+#: The largest chunk (uncompressed) believed: a block of 100 rows is about 100 kB.
+MAX_CHUNK = 1 << 30
+_FOOTER_LEN = 9 + 20
 
 
 @dataclass
@@ -272,6 +294,7 @@ class Channel:
     schema_name: str
     schema_encoding: str
     metadata: dict[str, str]
+    schema_id: int = 0
 
 
 @dataclass
@@ -284,9 +307,18 @@ class Scan:
         schemas: ``{id: (name, encoding, data)}``.
         metadata: ``[(name, {key: value})]`` in file order.
         messages: ``{channel id: [(log time ns, payload)]}`` of the wanted channels.
+        sequences: ``{channel id: [sequence number]}`` of the same messages.
         counts: ``{channel id: messages}`` of every channel.
-        complete: the data section ended (DataEnd), a footer and the closing magic follow.
-        error: why reading stopped early (None when complete).
+        complete: the data section ended (DataEnd, its CRC right) and the summary, the footer
+            and the closing magic follow (the summary's CRC right).
+        data_end: the data section ended (DataEnd read, its CRC right): every record written
+            before the summary is here.
+        truncated: the file ends before its DataEnd record (a killed writer, a cut copy).
+        corrupt: what is damaged and where (a chunk failing its CRC, bytes that are no
+            record, ...), reading stopped there; None if nothing was found.
+        error: why reading stopped before the end (None when complete): the cut, the damage,
+            or a cut or damaged summary after an intact data section.
+        size: bytes in the file; intact: bytes from its start read as valid records.
     """
 
     library: str = ""
@@ -295,50 +327,71 @@ class Scan:
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
     messages: dict[int, list[tuple[int, bytes]]] = field(default_factory=dict)
+    sequences: dict[int, list[int]] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)
     complete: bool = False
+    data_end: bool = False
+    truncated: bool = False
+    corrupt: str | None = None
     error: str | None = None
+    size: int = 0
+    intact: int = 0
 
 
-class _Stop(Exception):
-    pass
+class _Cut(Exception):
+    """The file ends inside a record (or before its data section does)."""
 
 
-def _read_str(buf, pos: int) -> tuple[str, int]:
+class _Bad(Exception):
+    """Bytes that are not what a valid file holds there."""
+
+
+def _read_str(buf, pos: int, limit: int) -> tuple[str, int]:
+    if pos + 4 > limit:
+        raise _Bad("a string runs past the end of its record")
     n = _U32.unpack_from(buf, pos)[0]
     end = pos + 4 + n
-    if end > len(buf):
-        raise _Stop("string past the end of its record")
+    if end > limit:
+        raise _Bad("a string runs past the end of its record")
     return bytes(buf[pos + 4:end]).decode(), end
 
 
-def _read_map(buf, pos: int) -> tuple[dict[str, str], int]:
-    n = _U32.unpack_from(buf, pos)[0]
-    end = pos + 4 + n
+def _read_map(buf, pos: int, limit: int) -> tuple[dict[str, str], int]:
+    if pos + 4 > limit:
+        raise _Bad("a map runs past the end of its record")
+    end = pos + 4 + _U32.unpack_from(buf, pos)[0]
+    if end > limit:
+        raise _Bad("a map runs past the end of its record")
     pos += 4
     out = {}
     while pos < end:
-        k, pos = _read_str(buf, pos)
-        v, pos = _read_str(buf, pos)
+        k, pos = _read_str(buf, pos, end)
+        v, pos = _read_str(buf, pos, end)
         out[k] = v
     return out, end
 
 
-def scan(path, want=None, on_metadata=None) -> Scan:
-    """Read ``path`` front to back.
+def scan(path, want=None, on_metadata=None, on_messages=None) -> Scan:
+    """Read ``path`` front to back (never through its summary).
 
     Args:
         want: a predicate on a :class:`Channel`: keep the messages of the channels it accepts
             (None: keep none; counts are kept for all).
         on_metadata: called with (name, values) for each Metadata record as it is read (may
             raise, e.g. to reject a file by its format as early as possible).
+        on_messages: called with ``[(channel id, sequence, log time, publish time,
+            payload)]`` for each intact chunk (and each message outside a chunk), in file
+            order, interleaved with ``on_metadata`` as the records are in the file.
 
-    Raises ValueError if the file does not start with the MCAP magic.
+    A cut, killed or damaged file is not an error here: see ``truncated``, ``corrupt`` and
+    ``error`` of the :class:`Scan`.  Raises ValueError if the file does not start with the
+    MCAP magic, OSError if it cannot be read.
     """
     out = Scan()
     path = Path(path)
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
+        out.size = size
         if size < len(MAGIC):
             raise ValueError(f"{path}: not an MCAP file ({size} bytes)")
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
@@ -346,102 +399,212 @@ def scan(path, want=None, on_metadata=None) -> Scan:
             try:
                 if buf[:len(MAGIC)] != MAGIC:
                     raise ValueError(f"{path}: not an MCAP file (no MCAP magic)")
-                _scan(buf, out, want, on_metadata)
+                _scan(buf, out, want, on_metadata, on_messages)
             finally:
                 buf.release()
     return out
 
 
-def _scan(buf, out: Scan, want, on_metadata) -> None:
+def _scan(buf, out: Scan, want, on_metadata, on_messages) -> None:
     pos, end = len(MAGIC), len(buf)
-    keep: dict[int, list] = {}
-    data_end = False
+    # a file ending in the closing magic was finished: a record running past its end is damage
+    finished = end >= 2 * len(MAGIC) + 9 + _FOOTER_LEN and bytes(buf[end - len(MAGIC):]) == MAGIC
+    twin = False
     try:
-        while pos < end:
+        while True:
+            if pos == end:
+                raise _Cut(f"EndOfFile: no DataEnd, summary or footer after the record "
+                           f"ending at byte {pos} (the writer was killed or the file cut)")
             if pos + 9 > end:
-                raise _Stop(f"EndOfFile: a record header at byte {pos} is cut")
+                raise _Cut(f"EndOfFile: a record header at byte {pos} is cut")
             op, length = _REC.unpack_from(buf, pos)
             body = pos + 9
             nxt = body + length
             if nxt > end:
-                raise _Stop(f"EndOfFile: the record at byte {pos} (opcode {op}) is cut")
+                raise _Cut(f"EndOfFile: the record at byte {pos} (opcode {op:#04x}) is cut")
+            if op == 0 and not np.frombuffer(buf[pos:], dtype=np.uint8).any():
+                raise _Cut(f"EndOfFile: the file ends in {end - pos} zero bytes from byte "
+                           f"{pos} (never written)")
+            if op not in _KNOWN_OPS or (twin and op not in _TWIN_DATA_OPS):
+                raise _Bad(f"no valid record at byte {pos} (opcode {op:#04x})")
+            if pos == len(MAGIC) and op != HEADER:
+                raise _Bad(f"no header record at byte {pos}")
             if op == CHUNK:
-                _chunk(buf, body, nxt, out, keep, want)
-            elif op in (SCHEMA, CHANNEL, MESSAGE):
-                _inner(buf, op, body, nxt, out, keep, want)
+                _chunk(buf, pos, body, nxt, out, want, on_messages)
+            elif op == MESSAGE:
+                _messages(out, [_message(buf, body, nxt, pos)], on_messages)
+            elif op == SCHEMA:
+                _add_schema(out, _schema(buf, body, nxt))
+            elif op == CHANNEL:
+                _add_channel(out, _channel(buf, body, nxt), want)
             elif op == METADATA:
-                name, p = _read_str(buf, body)
-                values, _ = _read_map(buf, p)
+                name, p = _read_str(buf, body, nxt)
+                values, _ = _read_map(buf, p, nxt)
                 out.metadata.append((name, values))
                 if on_metadata is not None:
                     on_metadata(name, values)
             elif op == HEADER:
-                out.profile, p = _read_str(buf, body)
-                out.library, _ = _read_str(buf, p)
+                if pos != len(MAGIC):
+                    raise _Bad(f"a second header record at byte {pos}")
+                out.profile, p = _read_str(buf, body, nxt)
+                out.library, _ = _read_str(buf, p, nxt)
+                twin = out.library.startswith("twin.log format")
             elif op == DATA_END:
-                data_end = True
-            elif op == FOOTER:
-                if data_end and bytes(buf[nxt:nxt + len(MAGIC)]) == MAGIC:
-                    out.complete = True
-                else:
-                    raise _Stop("a footer without the closing magic")
+                if length < 4:
+                    raise _Bad(f"a DataEnd record of {length} bytes at byte {pos}")
+                crc = _U32.unpack_from(buf, body)[0]
+                if crc and zlib.crc32(buf[:pos]) != crc:
+                    raise _Bad(f"the data section fails its CRC (DataEnd at byte {pos}): "
+                               f"flipped or overwritten bytes before it")
+                out.data_end = True
+                pos = nxt
                 break
+            elif op == FOOTER:
+                raise _Bad(f"a footer at byte {pos} before the DataEnd record")
             pos = nxt
+        _footer(buf, pos, end, out)
+    except _Cut as e:
+        if finished:
+            out.corrupt = (f"{e}, in a file that ends with the closing magic of a finished "
+                           f"file: a damaged record length")
         else:
-            raise _Stop("EndOfFile: no footer")
-    except _Stop as e:
-        out.error = str(e)
+            out.truncated = True
+        out.error = out.corrupt or str(e)
+    except _Bad as e:
+        out.corrupt = out.error = str(e)
     except (struct.error, UnicodeDecodeError, zstandard.ZstdError) as e:
-        out.error = f"{type(e).__name__}: {e} (at byte {pos})"
-    out.messages = keep
+        out.corrupt = out.error = f"the record at byte {pos}: {type(e).__name__}: {e}"
+    out.intact = pos
 
 
-def _chunk(buf, body: int, nxt: int, out: Scan, keep, want) -> None:
+def _footer(buf, pos: int, end: int, out: Scan) -> None:
+    """After the DataEnd record at ``pos``: the summary, the footer, the closing magic."""
+    f = end - len(MAGIC) - _FOOTER_LEN
+    if f < pos or bytes(buf[end - len(MAGIC):]) != MAGIC:
+        out.error = (f"the summary section or footer after byte {pos} is cut or damaged "
+                     f"(the data section is intact)")
+        return
+    op, length = _REC.unpack_from(buf, f)
+    s0, o0, crc = struct.unpack_from("<QQI", buf, f + 9)
+    if op != FOOTER or length != 20 or not (s0 == 0 or pos <= s0 <= f) \
+            or not (o0 == 0 or max(s0, pos) <= o0 <= f):
+        out.error = f"no valid footer at byte {f} (the data section is intact)"
+        return
+    if crc and s0 and zlib.crc32(buf[s0:f + 9 + 16]) != crc:
+        out.error = "the summary section fails its CRC (the data section is intact)"
+        return
+    out.complete = True
+
+
+def _schema(buf, body: int, nxt: int):
+    if body + 2 > nxt:
+        raise _Bad("a schema record too short")
+    sid = _U16.unpack_from(buf, body)[0]
+    name, p = _read_str(buf, body + 2, nxt)
+    enc, p = _read_str(buf, p, nxt)
+    if p + 4 > nxt or p + 4 + _U32.unpack_from(buf, p)[0] > nxt:
+        raise _Bad("a schema's data runs past the end of its record")
+    n = _U32.unpack_from(buf, p)[0]
+    return sid, name, enc, bytes(buf[p + 4:p + 4 + n])
+
+
+def _add_schema(out: Scan, rec) -> None:
+    sid, name, enc, data = rec
+    out.schemas.setdefault(sid, (name, enc, data))
+
+
+def _channel(buf, body: int, nxt: int):
+    if body + 4 > nxt:
+        raise _Bad("a channel record too short")
+    cid, sid = struct.unpack_from("<HH", buf, body)
+    topic, p = _read_str(buf, body + 4, nxt)
+    enc, p = _read_str(buf, p, nxt)
+    meta, _ = _read_map(buf, p, nxt)
+    return cid, sid, topic, enc, meta
+
+
+def _add_channel(out: Scan, rec, want) -> None:
+    cid, sid, topic, enc, meta = rec
+    if cid in out.channels:
+        return
+    name, senc, _ = out.schemas.get(sid, ("", "", b""))
+    ch = Channel(cid, topic, enc, name, senc, meta, sid)
+    out.channels[cid] = ch
+    out.counts.setdefault(cid, 0)
+    if want is not None and want(ch):
+        out.messages[cid] = []
+        out.sequences[cid] = []
+
+
+def _message(buf, body: int, nxt: int, where: int):
+    if nxt - body < 22:
+        raise _Bad(f"a message record too short (at byte {where})")
+    cid, seq, t, pub = struct.unpack_from("<HIQQ", buf, body)
+    return cid, seq, t, pub, body + 22, nxt, buf
+
+
+def _messages(out: Scan, msgs, on_messages) -> None:
+    full = [] if on_messages is not None else None
+    for cid, seq, t, pub, a, b, buf in msgs:
+        out.counts[cid] = out.counts.get(cid, 0) + 1
+        lst = out.messages.get(cid)
+        payload = None
+        if lst is not None:
+            payload = bytes(buf[a:b])
+            lst.append((t, payload))
+            out.sequences[cid].append(seq)
+        if full is not None:
+            full.append((cid, seq, t, pub, payload if payload is not None else bytes(buf[a:b])))
+    if full:
+        on_messages(full)
+
+
+def _chunk(buf, pos: int, body: int, nxt: int, out: Scan, want, on_messages) -> None:
+    """A chunk: checked (sizes, CRC) and parsed whole before anything of it is kept."""
+    if nxt - body < 40:
+        raise _Bad(f"a chunk record too short at byte {pos}")
     t0, t1, usize, crc = struct.unpack_from("<QQQI", buf, body)
-    comp, p = _read_str(buf, body + 28)
+    comp, p = _read_str(buf, body + 28, nxt)
+    if p + 8 > nxt:
+        raise _Bad(f"the chunk at byte {pos} is too short")
     n = _U64.unpack_from(buf, p)[0]
-    data = buf[p + 8:p + 8 + n]
     if p + 8 + n > nxt:
-        raise _Stop("a chunk's records run past its end")
+        raise _Bad(f"the chunk at byte {pos}: its data runs past the end of its record")
+    if usize > MAX_CHUNK:
+        raise _Bad(f"the chunk at byte {pos} claims {usize} bytes uncompressed")
+    data = buf[p + 8:p + 8 + n]
     if comp == "zstd":
+        if zstandard.frame_content_size(data) not in (-1, usize):
+            raise _Bad(f"the chunk at byte {pos}: its two sizes disagree")
         records = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
     elif comp == "":
         records = bytes(data)
     else:
-        raise _Stop(f"chunk compression {comp!r} not supported")
+        raise _Bad(f"the chunk at byte {pos}: compression {comp!r} not supported")
     if len(records) != usize or (crc and zlib.crc32(records) != crc):
-        raise _Stop("a chunk fails its CRC")
+        raise _Bad(f"the chunk at byte {pos} fails its CRC (flipped or overwritten bytes)")
     view = memoryview(records)
     q, e = 0, len(records)
+    msgs, defs = [], []
     while q < e:
+        if q + 9 > e:
+            raise _Bad(f"the chunk at byte {pos}: a record header is cut inside it")
         op, length = _REC.unpack_from(view, q)
-        _inner(view, op, q + 9, q + 9 + length, out, keep, want)
-        q += 9 + length
-
-
-def _inner(buf, op: int, body: int, nxt: int, out: Scan, keep, want) -> None:
-    if op == MESSAGE:
-        cid = _U16.unpack_from(buf, body)[0]
-        out.counts[cid] = out.counts.get(cid, 0) + 1
-        lst = keep.get(cid)
-        if lst is not None:
-            t = _U64.unpack_from(buf, body + 6)[0]
-            lst.append((t, bytes(buf[body + 22:nxt])))
-    elif op == CHANNEL:
-        cid, sid = struct.unpack_from("<HH", buf, body)
-        topic, p = _read_str(buf, body + 4)
-        enc, p = _read_str(buf, p)
-        meta, _ = _read_map(buf, p)
-        if cid not in out.channels:
-            name, senc, _ = out.schemas.get(sid, ("", "", b""))
-            ch = Channel(cid, topic, enc, name, senc, meta)
-            out.channels[cid] = ch
-            out.counts.setdefault(cid, 0)
-            if want is not None and want(ch):
-                keep[cid] = []
-    elif op == SCHEMA:
-        sid = _U16.unpack_from(buf, body)[0]
-        name, p = _read_str(buf, body + 2)
-        enc, p = _read_str(buf, p)
-        n = _U32.unpack_from(buf, p)[0]
-        out.schemas.setdefault(sid, (name, enc, bytes(buf[p + 4:p + 4 + n])))
+        b, nn = q + 9, q + 9 + length
+        if nn > e:
+            raise _Bad(f"the chunk at byte {pos}: a record runs past its end")
+        if op == MESSAGE:
+            msgs.append(_message(view, b, nn, pos))
+        elif op == SCHEMA:
+            defs.append((SCHEMA, _schema(view, b, nn)))
+        elif op == CHANNEL:
+            defs.append((CHANNEL, _channel(view, b, nn)))
+        else:
+            raise _Bad(f"the chunk at byte {pos} holds a record of opcode {op:#04x}")
+        q = nn
+    for op, rec in defs:
+        if op == SCHEMA:
+            _add_schema(out, rec)
+        else:
+            _add_channel(out, rec, want)
+    _messages(out, msgs, on_messages)

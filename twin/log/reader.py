@@ -2,13 +2,21 @@
 
 The file is read front to back (``twin.log.mcapfile.scan``), never through its summary, so a
 file whose writer was killed reads the same way as a finished one: every complete chunk and
-metadata record before the cut is recovered, and ``Run.complete`` is False.  The tick blocks
-are decoded in file order on first use (``twin.log.codec``); the layout of their rows comes
-from the ``/ticks`` channel's metadata, so the reader needs nothing but the file.
+metadata record before the cut is recovered, ``Run.complete`` is False and ``Run.truncated``
+True.  The tick blocks are decoded in file order on first use (``twin.log.codec``); the layout
+of their rows comes from the ``/ticks`` channel's metadata, so the reader needs nothing but
+the file.
+
+A damaged file (a chunk failing its CRC, bytes that are no record, a missing tick block, a
+finished file whose data section fails its CRC) raises :class:`LogError`, one line naming
+the file and the damage; ``read_run(path, salvage=True)`` (what ``twin log recover`` uses)
+returns instead what is intact before the damage, with ``Run.corrupt`` saying what it is.
 """
 
 from __future__ import annotations
 
+import math
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +36,28 @@ from .schemas import (
 )
 from .ticks import TickLayout
 
-__all__ = ["Run", "read_run"]
+__all__ = ["LogError", "LogTruncatedWarning", "Run", "read_run"]
 
 _NS = 1_000_000_000
+
+
+class LogError(ValueError):
+    """A run log that cannot be read (damaged, cut before its layout, not MCAP), or that lacks
+    what a command needs; the message is one line naming the file and what is wrong.
+    ``read_run``'s format errors (:class:`~twin.log.LogFormatError`) are LogErrors too."""
+
+
+class _FormatError(LogFormatError, LogError):
+    """A LogFormatError raised by ``read_run``: also a LogError."""
+
+
+class LogTruncatedWarning(UserWarning):
+    """A command works on a truncated log: what is there (the message: ``Run.notice()``)."""
+
+
+def _num(x: float) -> str:
+    """Seconds for a one-line message: 0.09, 0.299, 30."""
+    return f"{round(x, 3):g}"
 
 
 class Run:
@@ -47,12 +74,18 @@ class Run:
             none: ``""``).
         channel_metadata: ``{MCAP topic: {key: str}}``.
         frames: ``{"static_frames": [...], "tf_frames": [...]}`` as given to the writer.
-        complete: the file was finished (summary, footer and closing magic present).
+        complete: the file was finished (summary, footer and closing magic present, both CRCs
+            right).
+        truncated: the file ends before its data section does (the writer was killed, or the
+            file was cut): the rows are those of every complete block before the end.
+        corrupt: with ``salvage=True`` only: the damage reading stopped at (None if none).
         error: why reading stopped before the end of a file that is not complete, e.g.
             ``"EndOfFile: ..."`` for a file cut inside a record (None if complete).
-        status: ``run_end``'s status (``completed``, ``interrupted``, ``error``), or
-            ``"unfinished"`` when there is no ``run_end`` record (the writer was killed).
+        status: ``run_end``'s status (``completed``, ``interrupted``, ``error``,
+            ``recovered``), or ``"unfinished"`` when there is no ``run_end`` record (the
+            writer was killed).
         blocks: tick blocks recovered.
+        size, intact: bytes in the file, and from its start read as valid records.
     """
 
     def __init__(self, path: Path):
@@ -65,7 +98,12 @@ class Run:
         self.channel_metadata: dict[str, dict[str, str]] = {}
         self.frames: dict[str, list] = {"static_frames": [], "tf_frames": []}
         self.complete = False
+        self.truncated = False
+        self.corrupt: str | None = None
         self.error: str | None = None
+        self.size = 0
+        self.intact = 0
+        self._salvage = False
         self._payloads: list[tuple[int, bytes]] = []
         self._events: list[tuple[float, str, str]] = []
         self._rows: np.ndarray | None = None
@@ -86,7 +124,8 @@ class Run:
 
     def rows(self) -> np.ndarray:
         """Every recovered row, ``(N, layout.width)`` float64, bit-identical to what was
-        written (decoded on first use; read-only)."""
+        written (decoded on first use; read-only).  Raises :class:`LogError` if a block
+        cannot be decoded (with ``salvage=True``: the rows before it, ``corrupt`` set)."""
         if self._rows is None:
             self._rows = self._decode()
         return self._rows
@@ -98,9 +137,14 @@ class Run:
         for i, (_, payload) in enumerate(self._payloads):
             try:
                 out.append(dec.decode(payload))
-            except CodecError as e:  # the blocks after a bad one cannot be decoded
-                self.error = f"tick block {i}: {e}"
+            except (CodecError, ValueError, IndexError, TypeError, struct.error) as e:
+                # the blocks after a bad one cannot be decoded (predictors continue)
+                what = f"tick block {i} cannot be decoded ({e})"
+                if not self._salvage:
+                    raise LogError(_damaged(self.path, what, i)) from None
+                self.corrupt = self.error = what
                 self.complete = False
+                self._payloads = self._payloads[:i]
                 break
         rows = np.concatenate(out) if out else np.empty((0, width))
         rows.flags.writeable = False
@@ -115,6 +159,50 @@ class Run:
     def t_end(self) -> float | None:
         r = self.rows()
         return float(r[-1, 0]) if len(r) else None
+
+    @property
+    def t_expected(self) -> float | None:
+        """The run's planned end (s): the ``duration`` of the ``scenario`` record (its
+        ``parameters``, as ``twin run`` writes it), None if there is none."""
+        scen = self.metadata.get("scenario", {})
+        params = scen.get("parameters") if isinstance(scen, dict) else None
+        for d in (params if isinstance(params, dict) else {}, scen if isinstance(scen, dict)
+                  else {}):
+            v = d.get("duration")
+            if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) \
+                    and v > 0:
+                return float(v)
+        return None
+
+    def notice(self) -> str | None:
+        """One line saying what is missing when the log is truncated (or, salvaged, damaged),
+        e.g. ``log ends at t = 0.09 s of 30 s: truncated``; None for a whole log."""
+        if not (self.truncated or self.corrupt):
+            return None
+        t_end, t_exp = self.t_end, self.t_expected
+        end = self.metadata.get("run_end", {})
+        if not self.corrupt and end.get("rows") == len(self.rows()):
+            return None  # cut after its run_end record: every row is there
+        what = "truncated" if not self.corrupt else f"damaged ({self.corrupt})"
+        if t_end is None:
+            return f"log ends at byte {self.intact} of {self.size}, before its first tick " \
+                   f"block: {what}"
+        of = f" of {_num(t_exp)} s" if t_exp is not None else ""
+        return f"log ends at t = {_num(t_end)} s{of}: {what}"
+
+    def require(self, topics=(), metadata=(), command: str = "") -> None:
+        """Raise :class:`LogError` naming every topic (of ``topics``) and metadata record or
+        ``record.key`` (of ``metadata``) the log lacks, in one line; ``command`` names who
+        needs them."""
+        missing = [t for t in topics if t not in self.topics]
+        for m in metadata:
+            rec, _, key = m.partition(".")
+            values = self.metadata.get(rec)
+            if values is None or (key and key not in values):
+                missing.append(f"{'metadata ' if not key else ''}{m}")
+        if missing:
+            who = f" (needed by {command})" if command else ""
+            raise LogError(f"{self.path}: no {', '.join(missing)} in the log{who}")
 
     @property
     def counts(self) -> dict[str, int]:
@@ -189,20 +277,30 @@ class Run:
         return [m for msgs in s.messages.values() for m in msgs]
 
 
-def read_run(path, topics=None) -> Run:
-    """Read a run log written by ``RunLogger`` (log format 2), finished or not.
+def read_run(path, topics=None, *, salvage: bool = False) -> Run:
+    """Read a run log written by ``RunLogger`` (log format 2), finished, killed or cut.
 
     Args:
         path: the ``.mcap`` file.
         topics: accepted for compatibility with format 1 and ignored: the rows of every
             topic are decoded together, on first use.
+        salvage: read a damaged file up to the damage (``Run.corrupt`` says what) instead of
+            raising.
+
+    A file cut anywhere (a killed writer) reads every complete block before the cut, exactly,
+    with ``truncated`` True.  Nothing else is returned: a file read without an error holds
+    exactly what was written, up to where it ends.
 
     Raises:
-        LogFormatError (a ValueError): the file is a run log of another format, or has no
+        LogError (a ValueError): the file is damaged (unless ``salvage``), cut before its
+            tick channel, not an MCAP file, or unreadable as a run log; one line naming the
+            file and what is wrong.
+        LogFormatError (a LogError): the file is a run log of another format, or has no
             tick channel (one line naming the file, the format found and the one read).
-        ValueError: the file does not start with the MCAP magic.
+        OSError: the file cannot be opened.
     """
     run = Run(Path(path))
+    run._salvage = salvage
     found: dict[str, str] = {}
 
     def on_metadata(name, values):
@@ -210,39 +308,85 @@ def read_run(path, topics=None) -> Run:
             fmt = decode_metadata_value(values.get("log_format", '"?"'))
             found["format"] = str(fmt)
             if str(fmt) != LOG_FORMAT:
-                raise LogFormatError(_format_message(run.path, fmt))
+                raise _FormatError(_format_message(run.path, fmt))
 
-    s = scan(run.path, want=lambda ch: ch.topic in (TICKS_TOPIC, EVENTS_TOPIC),
-             on_metadata=on_metadata)
+    try:
+        s = scan(run.path, want=lambda ch: ch.topic in (TICKS_TOPIC, EVENTS_TOPIC),
+                 on_metadata=on_metadata)
+    except LogError:
+        raise
+    except ValueError as e:  # not an MCAP file
+        raise LogError(str(e)) from None
     run.library = s.library
     run.complete = s.complete
+    run.truncated = s.truncated
     run.error = s.error
+    run.size, run.intact = s.size, s.intact
+    ticks = next((ch for ch in s.channels.values() if ch.topic == TICKS_TOPIC), None)
+    if s.corrupt and not salvage:
+        n = len(s.messages.get(ticks.id, [])) if ticks is not None else 0
+        raise LogError(_damaged(run.path, s.corrupt, n))
+    run.corrupt = s.corrupt
     for name, values in s.metadata:
         run.metadata[name] = {k: decode_metadata_value(v) for k, v in values.items()}
-    ticks = next((ch for ch in s.channels.values() if ch.topic == TICKS_TOPIC), None)
     if ticks is None or ticks.message_encoding != TICKS_ENCODING or "layout" not in ticks.metadata:
         fmt = found.get("format")
         if fmt is None and any(ch.message_encoding == "json" for ch in s.channels.values()):
             fmt = "1"  # format 1 wrote JSON channels; its scenario record may be missing
-        raise LogFormatError(_format_message(run.path, fmt))
-    run.layout = TickLayout.from_json(ticks.metadata["layout"])
-    frames = decode_metadata_value(ticks.metadata.get("frames", "{}"))
-    run.frames = {"static_frames": frames.get("static_frames", []),
-                  "tf_frames": frames.get("tf_frames", [])}
+        if ticks is None and fmt is None and (s.truncated or s.corrupt):
+            what = "truncated" if s.truncated else f"damaged ({s.corrupt})"
+            raise LogError(f"{run.path}: log ends at byte {s.intact} of {s.size}, before its "
+                           f"tick channel: {what} (no log format or rows to read)")
+        raise _FormatError(_format_message(run.path, fmt))
+    try:
+        run.layout = TickLayout.from_json(ticks.metadata["layout"])
+        frames = decode_metadata_value(ticks.metadata.get("frames", "{}"))
+        run.frames = {"static_frames": list(frames.get("static_frames", [])),
+                      "tf_frames": list(frames.get("tf_frames", []))}
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as e:
+        raise LogError(f"{run.path}: the {TICKS_TOPIC} channel's layout or frames are "
+                       f"unreadable ({type(e).__name__}: {e})") from None
     for ch in s.channels.values():
         run.channels[ch.topic] = ch.schema_name
         run.channel_metadata[ch.topic] = dict(ch.metadata)
     run.topics = [tl.topic for tl in run.layout.topics] + [TF_TOPIC, EVENTS_TOPIC]
-    run._payloads = s.messages.get(ticks.id, [])
+    payloads = s.messages.get(ticks.id, [])
+    seqs = s.sequences.get(ticks.id, [])
+    gap = next((i for i, q in enumerate(seqs) if q != i), None)
+    if gap is not None:  # a lost block: the blocks after it cannot be decoded
+        what = (f"tick block {gap} is missing (the {TICKS_TOPIC} sequence goes from "
+                f"{seqs[gap - 1] if gap else 'the start'} to {seqs[gap]})")
+        if not salvage:
+            raise LogError(_damaged(run.path, what, gap))
+        run.corrupt = run.error = what
+        run.complete = False
+        payloads = payloads[:gap]
+    # events of the blocks after a lost one go with them (the first of those starts at t_cut)
+    t_cut = s.messages[ticks.id][gap][0] if gap is not None else None
+    run._payloads = payloads
     events = []
     for ch in s.channels.values():
         if ch.topic == EVENTS_TOPIC:
-            for i, (_, data) in enumerate(s.messages.get(ch.id, [])):
-                t_ns, level, text = decode_log(data)
+            for i, (t, data) in enumerate(s.messages.get(ch.id, [])):
+                if t_cut is not None and t >= t_cut:
+                    continue
+                try:
+                    t_ns, level, text = decode_log(data)
+                except (ValueError, IndexError, KeyError, TypeError, struct.error) as e:
+                    what = f"event {i} cannot be decoded ({type(e).__name__}: {e})"
+                    if not salvage:
+                        raise LogError(_damaged(run.path, what, len(payloads))) from None
+                    run.corrupt = run.corrupt or what
+                    continue
                 events.append((t_ns, i, level, text))
     events.sort()
     run._events = [(t_ns / _NS, level, text) for t_ns, _, level, text in events]
     return run
+
+
+def _damaged(path: Path, what: str, blocks: int) -> str:
+    return (f"{path}: damaged: {what}; `twin log recover {path} --out FIXED.mcap` keeps the "
+            f"{blocks} tick block{'' if blocks == 1 else 's'} before it")
 
 
 def _format_message(path: Path, found) -> str:
