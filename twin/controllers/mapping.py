@@ -16,6 +16,7 @@ import numpy as np
 
 from twin._jit import njit
 from twin.kinematics import CrsA465, HapticMaster
+from twin.kinematics._types import ArrayLike, FloatArray
 from twin.kinematics._validate import check_rotation
 
 #: Columns: images in {0} of the master axes i, j, k.
@@ -63,11 +64,11 @@ class TeleopMap:
     """Rigid map with position scale ``scale`` (slave m per master m)."""
 
     scale: float = 1.0
-    R_map: np.ndarray = field(default_factory=lambda: R_MAP_DEFAULT.copy())
-    T_master_home: np.ndarray = field(default_factory=lambda: HapticMaster().home_pose.copy())
-    T_slave_ready: np.ndarray = field(default_factory=lambda: CrsA465().forward(Q_READY))
+    R_map: FloatArray = field(default_factory=lambda: R_MAP_DEFAULT.copy())
+    T_master_home: FloatArray = field(default_factory=lambda: HapticMaster().home_pose.copy())
+    T_slave_ready: FloatArray = field(default_factory=lambda: CrsA465().forward(Q_READY))
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (np.isfinite(self.scale) and 0.0 < self.scale <= 10.0):
             raise ValueError(f"scale: must be in (0, 10] slave m per master m, got {self.scale}")
         self.R_map = np.asarray(self.R_map, float)
@@ -78,14 +79,14 @@ class TeleopMap:
         self.T_master_home = np.ascontiguousarray(self.T_master_home, dtype=float)
         self.T_slave_ready = np.ascontiguousarray(self.T_slave_ready, dtype=float)
 
-    def master_to_slave(self, T_B_6: np.ndarray) -> np.ndarray:
+    def master_to_slave(self, T_B_6: ArrayLike) -> FloatArray:
         """Slave tool target ``T_0_6`` for the master stylus pose ``T_B_6``."""
         T = np.empty((4, 4))
         map_pose(self.R_map, self.T_master_home, self.T_slave_ready, float(self.scale),
                  np.ascontiguousarray(T_B_6, dtype=float), T)
         return T
 
-    def slave_to_master_pose(self, T_0_6: np.ndarray) -> np.ndarray:
+    def slave_to_master_pose(self, T_0_6: FloatArray) -> FloatArray:
         """Inverse of ``master_to_slave`` (to compare master and slave in one frame)."""
         Rm, H, S = self.R_map, self.T_master_home, self.T_slave_ready
         T = np.eye(4)
@@ -93,7 +94,7 @@ class TeleopMap:
         T[:3, 3] = H[:3, 3] + Rm.T @ (T_0_6[:3, 3] - S[:3, 3]) / self.scale
         return T
 
-    def wrench_to_master(self, w_0: np.ndarray) -> np.ndarray:
+    def wrench_to_master(self, w_0: ArrayLike) -> FloatArray:
         """A wrench [f; m] in {0} expressed in {B} (rotation only; scaling is the renderer's)."""
         out = np.empty(6)
         map_wrench(self.R_map, np.ascontiguousarray(w_0, dtype=float), out)

@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from twin._jit import njit
 from twin.kinematics import HapticMaster
 from twin.kinematics._master_kernels import master_forward, master_joint_torques
+from twin.kinematics._types import ArrayLike, FloatArray, TorqueModel
 
 
 @dataclass
@@ -43,27 +45,27 @@ class MasterConfig:
     residual_limit: float = 3e-3
     #: Motor torque limit used for the scaling (N m per motor, A1..A7); defaults to the
     #: stall torques (Table 4.2) when None.
-    torque_limit: np.ndarray | None = None
+    torque_limit: FloatArray | None = None
 
-    def validate(self):
+    def validate(self) -> None:
         for name in ("force_scale", "moment_scale", "residual_limit"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: must be a finite value >= 0, got {v}")
 
-    def kernel_params(self) -> np.ndarray:
+    def kernel_params(self) -> FloatArray:
         return np.array([float(bool(self.feedback)), self.force_scale, self.moment_scale,
                          float(bool(self.gravity_comp))])
 
 
 @dataclass
 class MasterOutput:
-    q: np.ndarray  # decoded motor angles A1..A7 (rad)
-    T_B_6: np.ndarray  # best-fit stylus pose
+    q: FloatArray  # decoded motor angles A1..A7 (rad)
+    T_B_6: FloatArray  # best-fit stylus pose
     residual: float  # closure residual (m)
     valid: bool  # reading accepted
-    wrench_cmd: np.ndarray  # wrench rendered at O6 in {B} after limiting (N, N m)
-    tau: np.ndarray  # motor torques commanded (N m)
+    wrench_cmd: FloatArray  # wrench rendered at O6 in {B} after limiting (N, N m)
+    tau: FloatArray  # motor torques commanded (N m)
     limit_scale: float  # factor applied to keep every motor within its limit (1 = none)
 
 
@@ -158,13 +160,20 @@ def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_
 
 
 # -- Python API ---------------------------------------------------------------------------------
-def limit_by_scaling(tau: np.ndarray, limit: np.ndarray) -> tuple[np.ndarray, float]:
+def limit_by_scaling(tau: ArrayLike, limit: ArrayLike) -> tuple[FloatArray, float]:
     """Scale the whole vector so that every |tau_i| <= limit_i; returns (tau, factor)."""
     tau = np.asarray(tau, float)
     ratio = scale_ratio(np.ascontiguousarray(tau), np.ascontiguousarray(limit, dtype=float))
     if ratio <= 1.0:
         return tau, 1.0
     return tau / ratio, 1.0 / ratio
+
+
+class CountDecoder(Protocol):
+    """What :class:`MasterController` needs of its encoders (e.g. ``twin.hardware.EncoderBank``):
+    counts in, motor angles (rad) out."""
+
+    def decode(self, counts: ArrayLike) -> FloatArray: ...
 
 
 class MasterController:
@@ -178,8 +187,9 @@ class MasterController:
         kinematics: the analytic master (default: the prototype).
     """
 
-    def __init__(self, encoders, stall_torque, config: MasterConfig | None = None,
-                 gravity=None, kinematics: HapticMaster | None = None):
+    def __init__(self, encoders: CountDecoder, stall_torque: ArrayLike,
+                 config: MasterConfig | None = None, gravity: TorqueModel | None = None,
+                 kinematics: HapticMaster | None = None) -> None:
         self.cfg = MasterConfig() if config is None else config
         self.cfg.validate()
         self.kin = HapticMaster() if kinematics is None else kinematics
@@ -195,11 +205,11 @@ class MasterController:
         self._zero7 = np.zeros(7)
 
     @property
-    def last_pose(self) -> np.ndarray:
+    def last_pose(self) -> FloatArray:
         """The last accepted stylus pose (held while readings are rejected)."""
         return self.kernel_last_pose.copy()
 
-    def step(self, counts, wrench_B: np.ndarray | None) -> MasterOutput:
+    def step(self, counts: ArrayLike, wrench_B: ArrayLike | None) -> MasterOutput:
         """One control tick: ``counts`` (A1..A7) and the slave wrench already expressed in
         {B} at the point mapped to O6 (N, N m; None: nothing to render)."""
         q = np.ascontiguousarray(self.encoders.decode(counts), dtype=float)

@@ -37,6 +37,7 @@ import numpy as np
 from twin._jit import njit
 from twin.kinematics import CrsA465
 from twin.kinematics._crs_kernels import crs_inverse, crs_select
+from twin.kinematics._types import ArrayLike, FloatArray, TorqueModel
 
 #: Joint inertias (kg m^2) of models/crs_a465.xml at the ready pose (diagonal of the mass
 #: matrix, armature included), for the gain design above.
@@ -46,7 +47,8 @@ SLAVE_STATE_SIZE = 27
 SLAVE_PARAM_SIZE = 29
 
 
-def design_gains(omega: float = 80.0, zeta: float = 0.7, inertia=MODEL_INERTIA):
+def design_gains(omega: float = 80.0, zeta: float = 0.7,
+                 inertia: ArrayLike = MODEL_INERTIA) -> tuple[FloatArray, FloatArray]:
     """(Kp, Kd) per joint for natural frequency ``omega`` (rad/s) and damping ``zeta``."""
     inertia = np.asarray(inertia, float)
     return inertia * omega**2, 2.0 * zeta * inertia * omega
@@ -167,7 +169,7 @@ class SigmoidSmoother:
     steepness: float = 10.0
     size: int = 6
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.duration > 0 and np.isfinite(self.duration)):
             raise ValueError(f"duration: must be a positive time in s, got {self.duration}")
         if not (self.steepness > 0 and np.isfinite(self.steepness)):
@@ -184,7 +186,7 @@ class SigmoidSmoother:
         """Normalised logistic: 0 at s <= 0, 1 at s >= 1."""
         return sigmoid_blend(self.kernel_params, float(s))
 
-    def __call__(self, target: np.ndarray, t: float) -> np.ndarray:
+    def __call__(self, target: ArrayLike, t: float) -> FloatArray:
         target = np.ascontiguousarray(target, dtype=float)
         if target.shape != (self.size,):
             raise ValueError(f"target: expected shape ({self.size},), got {target.shape}")
@@ -193,7 +195,7 @@ class SigmoidSmoother:
                      float(t), out)
         return out
 
-    def value(self, t: float) -> np.ndarray:
+    def value(self, t: float) -> FloatArray:
         out = np.empty(self.size)
         sigmoid_value(self.kernel_params, self.start, self.goal, self.scalars, float(t), out)
         return out
@@ -209,14 +211,14 @@ class SlaveConfig:
     gravity_ff: bool = True
     smoothing: str = "none"  # "none" | "sigmoid"
     sigmoid_duration: float = 0.2
-    torque_limit: np.ndarray = field(
+    torque_limit: FloatArray = field(
         default_factory=lambda: np.array([60.0, 100.0, 50.0, 8.0, 8.0, 4.0]))
     #: Joint speed limits (rad/s): public CRS figures, 180 deg/s (J1-J3), 171 deg/s
     #: (J4-J6), as in models/crs_a465.xml's custom numerics.
-    max_speed: np.ndarray = field(
+    max_speed: FloatArray = field(
         default_factory=lambda: np.radians([180.0, 180.0, 180.0, 171.0, 171.0, 171.0]))
 
-    def validate(self):
+    def validate(self) -> None:
         if self.smoothing not in ("none", "sigmoid"):
             raise ValueError(f"smoothing: {self.smoothing!r} is not valid; choose one of "
                              "['none', 'sigmoid']")
@@ -235,8 +237,8 @@ class SlaveController:
     compiled loop.
     """
 
-    def __init__(self, dt: float, config: SlaveConfig | None = None, q0=None, gravity=None,
-                 command_period: float | None = None):
+    def __init__(self, dt: float, config: SlaveConfig | None = None, q0: ArrayLike | None = None,
+                 gravity: TorqueModel | None = None, command_period: float | None = None) -> None:
         self.cfg = SlaveConfig() if config is None else config
         self.cfg.validate()
         self.dt = float(dt)
@@ -263,17 +265,17 @@ class SlaveController:
 
     # state views
     @property
-    def q_cmd(self) -> np.ndarray:
+    def q_cmd(self) -> FloatArray:
         """The joint command (rad) the PD tracks (before smoothing)."""
         return self.kernel_state[0:6].copy()
 
     @property
-    def q_ref(self) -> np.ndarray:
+    def q_ref(self) -> FloatArray:
         """The PD reference of the last ``torques`` call (rad)."""
         return self.kernel_state[6:12].copy()
 
     @property
-    def velocity_estimate(self) -> np.ndarray:
+    def velocity_estimate(self) -> FloatArray:
         return self.kernel_state[18:24].copy()
 
     @property
@@ -284,7 +286,7 @@ class SlaveController:
     def speed_limited(self) -> bool:
         return bool(self.kernel_state[26])
 
-    def set_target(self, T_0_6: np.ndarray) -> bool:
+    def set_target(self, T_0_6: ArrayLike) -> bool:
         """New pose target; keeps the IK branch nearest the last command (within the joint
         limits: ``select`` returns no solution outside them).  Returns False, and keeps the
         last reachable command, when no in-limit solution exists.  A command that would
@@ -295,7 +297,7 @@ class SlaveController:
         return bool(slave_set_target(geom, limits, weights, self.kernel_params,
                                      self.kernel_state, T, self._Q, self._q))
 
-    def torques(self, theta: np.ndarray, t: float) -> np.ndarray:
+    def torques(self, theta: ArrayLike, t: float) -> FloatArray:
         """(5.53) on measured angles ``theta`` at time ``t``, plus gravity feed-forward."""
         theta = np.ascontiguousarray(theta, dtype=float)
         tau_g = (np.asarray(self.gravity(theta), float)

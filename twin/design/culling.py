@@ -37,14 +37,29 @@ function, is no better than a GII actually attained.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
+
+from twin.kinematics._types import ArrayLike, FloatArray, IntArray
 
 from .gii import gii_from_extremes, sv_extremes
 
 BOUNDS = ("2.21", "2.16")
 ORDERS = ("min-first", "max-first")
+
+
+class DesignProblem(Protocol):
+    """A design problem (module docstring): its sizes and the extremes of its design
+    matrix for design and point indices (broadcast together)."""
+
+    n_designs: int
+    n_points: int
+
+    def extremes(self, designs: IntArray, points: IntArray
+                 ) -> tuple[FloatArray, FloatArray]: ...
 
 
 @dataclass
@@ -76,7 +91,7 @@ class ExhaustiveResult:
     gii: float
     evaluations: int
     seconds: float
-    all_gii: np.ndarray = field(repr=False)
+    all_gii: FloatArray = field(repr=False)
 
 
 def _check_problem(problem):
@@ -110,7 +125,7 @@ def _at_point(problem, designs, x, chunk):
     return smin, smax
 
 
-def cull(problem, *, start: int | None = None, bound: str = "2.21",
+def cull(problem: DesignProblem, *, start: int | None = None, bound: str = "2.21",
          order: str = "min-first", chunk: int = 1 << 20) -> CullingResult:
     """Global GII optimum of ``problem`` by culling (2.11)-(2.20), bounds (2.16) or (2.21).
 
@@ -206,7 +221,7 @@ def cull(problem, *, start: int | None = None, bound: str = "2.21",
                          history=history)
 
 
-def exhaustive(problem, *, chunk_elements: int = 1 << 20) -> ExhaustiveResult:
+def exhaustive(problem: DesignProblem, *, chunk_elements: int = 1 << 20) -> ExhaustiveResult:
     """GII of every design at every point (vectorised in chunks of designs) and its argmax.
 
     Args:
@@ -238,14 +253,15 @@ class MatrixProblem:
         matrix: ``matrix(params (..., k), points (..., d)) -> (..., m, n)``, vectorised.
     """
 
-    def __init__(self, params, points, matrix):
+    def __init__(self, params: ArrayLike, points: ArrayLike,
+                 matrix: Callable[[FloatArray, FloatArray], FloatArray]) -> None:
         self.params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         self.points = np.atleast_2d(np.asarray(points, dtype=np.float64))
         self.matrix = matrix
         self.n_designs = self.params.shape[0]
         self.n_points = self.points.shape[0]
 
-    def extremes(self, designs, points):
+    def extremes(self, designs: ArrayLike, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         d, p = np.broadcast_arrays(np.asarray(designs), np.asarray(points))
         with np.errstate(all="ignore"):
             G = self.matrix(self.params[d], self.points[p])

@@ -24,10 +24,12 @@ torques (2.6), ``S_J^-1 A_f`` (an isotropic force task, S_T = 1 N I, whose scale
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster
+from twin.kinematics._types import ArrayLike, FloatArray
 
 from .gii import gii_from_extremes, singular_values
 
@@ -38,7 +40,7 @@ CONTINUOUS_TORQUE = np.array([302.0, 105.0, 105.0, 302.0, 105.0, 105.0, 1.54]) /
 STALL_TORQUE = np.array([1360.0, 394.0, 394.0, 1360.0, 394.0, 394.0, 3.24]) / 1000.0
 
 
-def _drive_torque() -> np.ndarray:
+def _drive_torque() -> FloatArray:
     """The torque each motor can make through its drive model (twin.hardware): the D/A
     range caps the current below stall (docs/hardware.md)."""
     from twin.hardware import DriveBank, MotorBank
@@ -68,7 +70,7 @@ REFERENCES = (
 )
 
 
-def torque_map(master: HapticMaster, q) -> np.ndarray:
+def torque_map(master: HapticMaster, q: ArrayLike) -> FloatArray:
     """``A`` (..., 7, 6): motor torques (N m) per unit wrench [f (N); m (N m)] at O6 in
     {B}, column k = ``master.joint_torques(q, e_k)`` (the minimum-norm solution)."""
     q = np.asarray(q, dtype=np.float64)
@@ -77,7 +79,7 @@ def torque_map(master: HapticMaster, q) -> np.ndarray:
     return np.swapaxes(tau, -1, -2)
 
 
-def guaranteed(A_block, limits) -> tuple[np.ndarray, np.ndarray]:
+def guaranteed(A_block: ArrayLike, limits: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Per pose: the largest magnitude renderable in every direction, ``min_i t_i /
     ||A_block[i]||``, and the index of the binding motor.
 
@@ -91,7 +93,7 @@ def guaranteed(A_block, limits) -> tuple[np.ndarray, np.ndarray]:
     return per_motor.min(axis=-1), per_motor.argmin(axis=-1)
 
 
-def pose_derivative(master: HapticMaster, q, h: float = 1e-6) -> np.ndarray:
+def pose_derivative(master: HapticMaster, q: ArrayLike, h: float = 1e-6) -> FloatArray:
     """``D = d [O6; rotation] / dq`` (..., 6, 7): position rows exact (m/rad), rotation rows
     (rad/rad, spatial angular velocity in {B}) by central differences of ``forward``."""
     from twin.kinematics import log_so3
@@ -110,7 +112,7 @@ def pose_derivative(master: HapticMaster, q, h: float = 1e-6) -> np.ndarray:
     return D
 
 
-def resolution(D, counts=ENCODER_COUNTS) -> tuple[np.ndarray, np.ndarray]:
+def resolution(D: ArrayLike, counts: ArrayLike = ENCODER_COUNTS) -> tuple[FloatArray, FloatArray]:
     """First-order worst-case position (m) and orientation (rad) error per pose from
     quantisation to ``counts`` per revolution: ``sum_k |D[:, k]| step_k / 2``."""
     step = 2.0 * np.pi / np.asarray(counts, dtype=np.float64)
@@ -143,7 +145,7 @@ class Datasheet:
     torque_drives: float = float("nan")  # N m, likewise
     force_drives_binding_motor: str = ""
 
-    def rows(self):
+    def rows(self) -> list[dict[str, Any]]:
         """The comparison table: our row, then the reference rows (force N, torque N m)."""
         ours = dict(device="this prototype (computed)", force=self.force_peak,
                     torque=self.torque_peak, force_continuous=self.force_continuous,
@@ -201,7 +203,8 @@ def compute(master: HapticMaster | None = None, n: int = 5, tilt_deg: float = 30
     )
 
 
-def report(n: int = 5, tilt_deg: float = 30.0, master: HapticMaster | None = None) -> dict:
+def report(n: int = 5, tilt_deg: float = 30.0,
+           master: HapticMaster | None = None) -> dict[str, Any]:
     """JSON-able results of ``twin design datasheet`` (SI units)."""
     d = compute(master, n, tilt_deg)
     out = dict(
@@ -231,7 +234,7 @@ def report(n: int = 5, tilt_deg: float = 30.0, master: HapticMaster | None = Non
     return out
 
 
-def table(report: dict) -> str:
+def table(report: dict[str, Any]) -> str:
     """The comparison as fixed-width text (force N, torque mN m)."""
     lines = [f"{'device':32s} {'force (N)':>10s} {'torque (mN m)':>14s}  source"]
     for r in report["rows"]:

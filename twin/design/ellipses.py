@@ -19,9 +19,13 @@ erratum D1).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
 
 from . import planar
 from .gii import gii_from_extremes, singular_values
@@ -42,7 +46,7 @@ READINGS = {
 }
 
 
-def reach_interval(lengths, y: float):
+def reach_interval(lengths: Sequence[float], y: float) -> tuple[float, float]:
     """(x_lo, x_hi) (m): the interval of the line at height ``y`` around x = 0 that both arms
     reach.
 
@@ -72,14 +76,14 @@ def reach_interval(lengths, y: float):
     return (float(lo), float(hi))
 
 
-def ellipse_points(G, n: int = 181) -> np.ndarray:
+def ellipse_points(G: ArrayLike, n: int = 181) -> FloatArray:
     """Torques ``tau = G f`` (..., n, 2) for unit forces ``f = (cos t, sin t)``, t in [0, 2 pi]."""
     t = np.linspace(0.0, 2.0 * np.pi, n)
     f = np.stack([np.cos(t), np.sin(t)], axis=-1)
     return np.einsum("...ij,kj->...ki", np.asarray(G), f)
 
 
-def ellipse_axes(G):
+def ellipse_axes(G: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Semi-axes and direction of each torque ellipse of G (..., 2, 2).
 
     Returns:
@@ -96,11 +100,11 @@ class PathStudy:
 
     lengths: tuple
     y: float
-    x: np.ndarray  # path abscissae (m)
-    G: np.ndarray  # (n, 2, 2) design matrices tau = G f (m)
-    sigma_min: np.ndarray  # (n,) (m)
-    sigma_max: np.ndarray  # (n,)
-    condition: np.ndarray  # (n,) K (2.1)
+    x: FloatArray  # path abscissae (m)
+    G: FloatArray  # (n, 2, 2) design matrices tau = G f (m)
+    sigma_min: FloatArray  # (n,) (m)
+    sigma_max: FloatArray  # (n,)
+    condition: FloatArray  # (n,) K (2.1)
     gii: float  # (2.2) over the path
     inscribed_radius: float  # min sigma_min (m)
     circumscribed_radius: float  # max sigma_max (m)
@@ -115,8 +119,9 @@ class PathStudy:
         return int(np.argmax(self.sigma_max))
 
 
-def path_study(lengths=READINGS["proximal-first"], y: float = PATH_Y, x_max: float = 0.05,
-               n: int = 101, working_mode=planar.WORKING_MODE) -> PathStudy:
+def path_study(lengths: Sequence[float] = READINGS["proximal-first"], y: float = PATH_Y,
+               x_max: float = 0.05, n: int = 101,
+               working_mode: tuple[int, int] = planar.WORKING_MODE) -> PathStudy:
     """Ellipses along the path y = ``y``, x in [-x_max, x_max] (n points), (m).
 
     Raises:
@@ -141,15 +146,17 @@ def path_study(lengths=READINGS["proximal-first"], y: float = PATH_Y, x_max: flo
                      reach=reach)
 
 
-def at(lengths, xs, y: float = PATH_Y, working_mode=planar.WORKING_MODE):
+def at(lengths: Sequence[float], xs: ArrayLike, y: float = PATH_Y,
+       working_mode: tuple[int, int] = planar.WORKING_MODE) -> tuple[FloatArray, BoolArray]:
     """Design matrices (k, 2, 2) at abscissae ``xs`` and a reachability mask (k,)."""
     xs = np.asarray(xs, dtype=np.float64)
     G = planar.torque_matrix(*lengths, xs, y, working_mode)
     return G, np.all(np.isfinite(G), axis=(-2, -1))
 
 
-def report(reading: str = "proximal-first", lengths=None, y: float = PATH_Y,
-           x_max: float = 0.05, n: int = 101, xs=FIGURE_2_2_X) -> dict:
+def report(reading: str = "proximal-first", lengths: Sequence[float] | None = None,
+           y: float = PATH_Y, x_max: float = 0.05, n: int = 101,
+           xs: Sequence[float] = FIGURE_2_2_X) -> dict[str, Any]:
     """JSON-able results of ``twin design ellipses`` (SI units).
 
     Args:

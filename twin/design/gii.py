@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, FloatArray
+
 
 def _as_matrix(name: str, A) -> np.ndarray:
     A = np.asarray(A, dtype=np.float64)
@@ -138,7 +140,7 @@ def _sv3(A):
     bottom = np.stack([s_hi, s_lo, np.minimum(s_iso, s_lo)], axis=-1)
     return np.where(largest[..., None], top, bottom)
 
-def singular_values(A) -> np.ndarray:
+def singular_values(A: ArrayLike) -> FloatArray:
     """Singular values (..., k), descending, k = min(m, n), of matrices A (..., m, n).
 
     2 x 2: ``sv2_extremes``.  3 x 3: ``_sv3`` (largest eigenvalue of ``A^T A`` in closed
@@ -162,7 +164,7 @@ def singular_values(A) -> np.ndarray:
     return np.linalg.svd(A, compute_uv=False)
 
 
-def sv_extremes(A):
+def sv_extremes(A: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """(sigma_min, sigma_max) of matrices A (..., m, n), each (...,).
 
     Non-finite matrices (a point the design cannot reach, or the exact pole of a closed-form
@@ -174,7 +176,7 @@ def sv_extremes(A):
     return np.where(bad, 0.0, smin), np.where(bad, np.inf, smax)
 
 
-def gii_from_extremes(smin, smax, axis=-1):
+def gii_from_extremes(smin: ArrayLike, smax: ArrayLike, axis: int = -1) -> FloatArray:
     """GII (2.2) from per-point extremes: ``min(smin) / max(smax)`` along ``axis`` (the
     workspace sample).  Returns 0 where the design is singular or unreachable anywhere."""
     lo = np.min(smin, axis=axis)
@@ -184,7 +186,7 @@ def gii_from_extremes(smin, smax, axis=-1):
     return g
 
 
-def gii(G, axis=-3):
+def gii(G: ArrayLike, axis: int = -3) -> FloatArray:
     """GII (2.2) of design matrices G (..., N, m, n) over the workspace axis (default: the
     one before the matrix dimensions)."""
     G = _as_matrix("G", G)
@@ -195,14 +197,14 @@ def gii(G, axis=-3):
     return gii_from_extremes(smin, smax, axis=ax)
 
 
-def condition_number(G):
+def condition_number(G: ArrayLike) -> FloatArray:
     """Local condition number K (2.1) = sigma_max / sigma_min (..., ); inf where singular."""
     smin, smax = sv_extremes(_as_matrix("G", G))
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(smin > 0.0, smax / smin, np.inf)
 
 
-def task_scaling(s_task, rotation=None) -> np.ndarray:
+def task_scaling(s_task: ArrayLike, rotation: ArrayLike | None = None) -> FloatArray:
     """``S_T = S'_R S'_T`` (2.9), (n, n): the task maxima ``s_task`` (n,) on the diagonal of
     ``S'_T``, rotated into the design matrix's task frame by ``S'_R`` (n, n, orthonormal;
     default identity).  Units of each ``s_task`` entry: those of the task-space force/torque
@@ -221,7 +223,8 @@ def task_scaling(s_task, rotation=None) -> np.ndarray:
     return R @ np.diag(s)
 
 
-def normalise(J, s_joint, s_task, rotation=None) -> np.ndarray:
+def normalise(J: ArrayLike, s_joint: ArrayLike, s_task: ArrayLike,
+              rotation: ArrayLike | None = None) -> FloatArray:
     """Task-dependent normalised design matrix ``J_hat = S_J J S_T^-T`` (2.10).
 
     Here ``J`` (..., m, n) is the Jacobian of (2.4), ``f = J^T tau``: m actuators, n task

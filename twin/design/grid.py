@@ -6,8 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, FloatArray
 
-def axis_values(lo: float, hi: float, step: float) -> np.ndarray:
+
+def axis_values(lo: float, hi: float, step: float) -> FloatArray:
     """Samples ``lo, lo + step, ..., hi`` (inclusive), computed as ``lo + k step`` with an
     integer ``k`` (no accumulated drift) and rounded to 1e-12 so that e.g. 0.075 is the
     double nearest 0.075 (Table 3.1's "resolution")."""
@@ -29,7 +31,7 @@ class ParameterGrid:
         axes: one 1-D array of sample values per name (SI units).
     """
 
-    def __init__(self, names: Sequence[str], axes: Sequence[np.ndarray]):
+    def __init__(self, names: Sequence[str], axes: Sequence[ArrayLike]) -> None:
         if len(names) != len(axes) or not names:
             raise ValueError("axes: need one sample vector per parameter name")
         self.names = tuple(names)
@@ -40,20 +42,20 @@ class ParameterGrid:
         self.shape = tuple(a.size for a in self.axes)
         self.size = int(np.prod(self.shape))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"ParameterGrid({dict(zip(self.names, self.shape, strict=True))}, size={self.size})"
 
-    def values(self, index) -> np.ndarray:
+    def values(self, index: ArrayLike) -> FloatArray:
         """Parameter vectors (..., k) of flat design indices (...)."""
         sub = np.unravel_index(np.asarray(index), self.shape)
         return np.stack([a[s] for a, s in zip(self.axes, sub, strict=True)], axis=-1)
 
-    def columns(self) -> tuple[np.ndarray, ...]:
+    def columns(self) -> tuple[FloatArray, ...]:
         """Every design's parameters, one flat (size,) array per parameter."""
         mesh = np.meshgrid(*self.axes, indexing="ij")
         return tuple(m.ravel() for m in mesh)
 
-    def index_of(self, values, atol: float = 1e-12) -> int:
+    def index_of(self, values: ArrayLike, atol: float = 1e-12) -> int:
         """Flat index of the design whose parameters equal ``values`` (within ``atol``)."""
         v = np.asarray(values, dtype=np.float64)
         sub = []

@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, FloatArray
+
 from .gii import sv2_extremes
 from .grid import ParameterGrid
 
@@ -61,7 +63,9 @@ def _parts(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE):
     return d3x, d3y, c3, d4x, d4y, c4
 
 
-def elbows(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE):
+def elbows(l1: ArrayLike, l2: ArrayLike, l3: ArrayLike, l4: ArrayLike, l5: ArrayLike,
+           x: ArrayLike, y: ArrayLike, working_mode: tuple[int, int] = WORKING_MODE
+           ) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]:
     """Elbow positions ((O2x, O2y), (O4x, O4y)) (m): O2 ends l2 (shoulder +l1), O4 ends l5.
     NaN where P is out of reach."""
     sa, sb = working_mode
@@ -71,7 +75,9 @@ def elbows(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE):
     return (l1 + u3x, u3y), (-l1 + u4x, u4y)
 
 
-def motor_jacobian(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE) -> np.ndarray:
+def motor_jacobian(l1: ArrayLike, l2: ArrayLike, l3: ArrayLike, l4: ArrayLike, l5: ArrayLike,
+                   x: ArrayLike, y: ArrayLike,
+                   working_mode: tuple[int, int] = WORKING_MODE) -> FloatArray:
     """``J`` with ``[q2dot, q3dot] = J [xdot, ydot]`` (..., 2, 2) (rad/m), broadcast over the
     lengths (m) and the point (m).  NaN where P is out of reach."""
     with np.errstate(all="ignore"):
@@ -81,7 +87,9 @@ def motor_jacobian(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE) -> np.nd
     return np.stack(flat, axis=-1).reshape(flat[0].shape + (2, 2))
 
 
-def torque_matrix(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE) -> np.ndarray:
+def torque_matrix(l1: ArrayLike, l2: ArrayLike, l3: ArrayLike, l4: ArrayLike, l5: ArrayLike,
+                  x: ArrayLike, y: ArrayLike,
+                  working_mode: tuple[int, int] = WORKING_MODE) -> FloatArray:
     """Design matrix ``G = J^-T`` of (2.3): ``tau = G f`` (..., 2, 2) (N m / N = m), with
     ``tau = [tau2, tau3]`` the motor torques balancing an end-point force ``f = [fx, fy]``
     applied by the linkage (power: ``tau . qdot = f . Pdot``)."""
@@ -94,7 +102,9 @@ def torque_matrix(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE) -> np.nda
     return np.stack(flat, axis=-1).reshape(flat[0].shape + (2, 2))
 
 
-def extremes(l1, l2, l3, l4, l5, x, y, working_mode=WORKING_MODE, include_waist=False):
+def extremes(l1: ArrayLike, l2: ArrayLike, l3: ArrayLike, l4: ArrayLike, l5: ArrayLike,
+             x: ArrayLike, y: ArrayLike, working_mode: tuple[int, int] = WORKING_MODE,
+             include_waist: bool = False) -> tuple[FloatArray, FloatArray]:
     """(sigma_min, sigma_max) of ``G`` (m), broadcast over lengths and point (m).
 
     Out of reach (or exactly at a parallel singularity's pole): (0, inf), so the design's
@@ -140,8 +150,9 @@ class PlanarFiveBarProblem:
         include_waist: add the waist singular value (the 3 x 3 design matrix).
     """
 
-    def __init__(self, grid: ParameterGrid, points, working_mode=WORKING_MODE,
-                 include_waist: bool = False):
+    def __init__(self, grid: ParameterGrid, points: ArrayLike,
+                 working_mode: tuple[int, int] = WORKING_MODE,
+                 include_waist: bool = False) -> None:
         if grid.names != ("l1", "l2", "l3", "l4", "l5"):
             raise ValueError(f"grid: expected parameters l1..l5, got {grid.names}")
         P = np.asarray(points, dtype=np.float64)
@@ -156,7 +167,7 @@ class PlanarFiveBarProblem:
         self.n_points = P.shape[0]
         self._cols = grid.columns()
 
-    def extremes(self, designs, points):
+    def extremes(self, designs: ArrayLike, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(sigma_min, sigma_max) for design indices and point indices (broadcast)."""
         designs = np.asarray(designs)
         points = np.asarray(points)

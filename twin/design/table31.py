@@ -21,7 +21,11 @@ so the box maps onto the plane rectangle x in [-80, 80] mm, rho = |(y, z)| in
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+from twin.kinematics._types import ArrayLike, FloatArray
 
 from . import culling, planar
 from .gii import gii_from_extremes
@@ -42,7 +46,7 @@ PRESETS = {"table-3.1": (TABLE_STEP, 1.0), "reduced": (0.01, 1.0),
 WORKSPACES = ("path", "dexterous")
 
 
-def path_workspace(step: float = TABLE_STEP, y: float = 0.10, x_max: float = 0.05) -> np.ndarray:
+def path_workspace(step: float = TABLE_STEP, y: float = 0.10, x_max: float = 0.05) -> FloatArray:
     """§2.2.2's path: (N, 2) points [x, y] (m) at y = 10 cm, x from -x_max to x_max."""
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"workspace-step: must be a positive length in m, got {step!r}")
@@ -51,7 +55,7 @@ def path_workspace(step: float = TABLE_STEP, y: float = 0.10, x_max: float = 0.0
     return np.stack([x, np.full_like(x, y)], -1)
 
 
-def dexterous_workspace(step: float = TABLE_STEP, reach: float | None = None) -> np.ndarray:
+def dexterous_workspace(step: float = TABLE_STEP, reach: float | None = None) -> FloatArray:
     """The prototype's dexterous box (Table 4.2) in a five-bar's plane (N, 2) [x, rho] (m)."""
     from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster
 
@@ -67,7 +71,7 @@ def dexterous_workspace(step: float = TABLE_STEP, reach: float | None = None) ->
     return np.stack([X.ravel(), R.ravel()], -1)
 
 
-def workspace(name: str, step: float = TABLE_STEP) -> np.ndarray:
+def workspace(name: str, step: float = TABLE_STEP) -> FloatArray:
     if name == "path":
         return path_workspace(step)
     if name == "dexterous":
@@ -75,8 +79,9 @@ def workspace(name: str, step: float = TABLE_STEP) -> np.ndarray:
     raise ValueError(f"workspace: {name!r} is not valid; choose one of {list(WORKSPACES)}")
 
 
-def run(grid: ParameterGrid | None = None, W=None, *, include_waist: bool = False,
-        bound: str = "2.21", verify: bool = True, start: int | None = None) -> dict:
+def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
+        include_waist: bool = False, bound: str = "2.21", verify: bool = True,
+        start: int | None = None) -> dict[str, Any]:
     """Cull (and optionally verify exhaustively) on ``grid`` (default Table 3.1) and ``W``
     (default "path"); returns the JSON-able report of ``twin design optimize``."""
     grid = table_3_1_grid() if grid is None else grid

@@ -30,11 +30,14 @@ to (``test_voxel_volume_converges_to_pappus``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster
+from twin.kinematics import DEXTEROUS_HALF_EXTENTS, ExtendedFiveBar, FiveBar, HapticMaster
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
 
 #: Table 4.2's dexterous box: X 160, Y 100, Z 100 mm (m, full edges).
 DEXTEROUS_BOX = 2.0 * DEXTEROUS_HALF_EXTENTS
@@ -58,7 +61,7 @@ class JointLimits:
     waist: tuple[float, float] = (np.radians(15.0), np.radians(165.0))
     shoulder: tuple[float, float] = (-np.inf, np.inf)
 
-    def ok(self, q) -> np.ndarray:
+    def ok(self, q: ArrayLike) -> BoolArray:
         """Mask (...,) of motor vectors A1..A7 (..., 7) inside the limits."""
         q = np.asarray(q)
         w = np.stack([q[..., 0], q[..., 3]], -1)
@@ -80,7 +83,7 @@ def _segments_cross(p0, p1, q0, q1):
     return (d1 * d2 < 0) & (d3 * d4 < 0)
 
 
-def planar_crossing(fivebar, q) -> np.ndarray:
+def planar_crossing(fivebar: FiveBar | ExtendedFiveBar, q: ArrayLike) -> BoolArray:
     """True where two non-adjacent links of a five-bar cross in its plane, (...,).
 
     ``q`` (..., 3) motor angles; links: base, l2 (shoulder +l1 to O2), l3 (O2 to O3),
@@ -101,7 +104,7 @@ def planar_crossing(fivebar, q) -> np.ndarray:
             | _segments_cross(o3, o4, b3, b2))
 
 
-def roll_axis_alignment(master: HapticMaster, q, R) -> np.ndarray:
+def roll_axis_alignment(master: HapticMaster, q: ArrayLike, R: ArrayLike) -> FloatArray:
     """``|z3 x z6|`` (...,): 0 where the roll axis (top plane normal z3) is parallel to the
     stylus z-axis, i.e. the wrist's theta4 and theta6 axes align."""
     q1 = np.asarray(q)[..., 0]
@@ -126,13 +129,14 @@ class Constraints:
     limits: JointLimits = field(default_factory=JointLimits)
     interference: bool = True
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (np.isfinite(self.margin) and 0.0 <= self.margin < 1.0):
             raise ValueError(f"margin: must be in [0, 1), got {self.margin!r}")
 
 
-def feasible(master: HapticMaster, P, R=None, constraints: Constraints | None = None,
-             *, detail: bool = False):
+def feasible(master: HapticMaster, P: ArrayLike, R: ArrayLike | None = None,
+             constraints: Constraints | None = None, *, detail: bool = False
+             ) -> BoolArray | tuple[BoolArray, dict[str, BoolArray]]:
     """Workspace membership of stylus centres ``P`` (..., 3) (m, frame {B}) at the fixed
     orientation ``R`` (3, 3) (default: home, identity).
 
@@ -183,7 +187,7 @@ class VoxelWorkspace:
         return float(self.mask.sum()) * self.step ** 3
 
 
-def bounding_box(master: HapticMaster, R=None) -> np.ndarray:
+def bounding_box(master: HapticMaster, R: ArrayLike | None = None) -> FloatArray:
     """[[lo, hi]] x 3 (m) containing every reachable O6 at the orientation ``R`` (default
     home).  Each tip lies within ``r = l1 + max(l2 + l3, l5 + l4)`` of its base, and the
     tips are ``O6 +- l7 j6``: O6 lies in the intersection of the two boxes of half-edge r
@@ -196,8 +200,9 @@ def bounding_box(master: HapticMaster, R=None) -> np.ndarray:
     return np.stack([np.maximum(c_top, c_bot) - r, np.minimum(c_top, c_bot) + r], -1)
 
 
-def voxelise(master: HapticMaster, step: float, R=None, constraints: Constraints | None = None,
-             bounds=None, chunk: int = 200_000) -> VoxelWorkspace:
+def voxelise(master: HapticMaster, step: float, R: ArrayLike | None = None,
+             constraints: Constraints | None = None, bounds: ArrayLike | None = None,
+             chunk: int = 200_000) -> VoxelWorkspace:
     """Evaluate ``feasible`` on cell centres of a grid of edge ``step`` (m) over ``bounds``
     (default ``bounding_box``), vectorised in chunks."""
     if not (np.isfinite(step) and step > 0):
@@ -216,7 +221,8 @@ def voxelise(master: HapticMaster, step: float, R=None, constraints: Constraints
     return VoxelWorkspace(axes=axes, step=float(step), mask=out.reshape(shape))
 
 
-def planar_region(master: HapticMaster, step: float, constraints: Constraints | None = None):
+def planar_region(master: HapticMaster, step: float, constraints: Constraints | None = None
+                  ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Feasible (x, rho) of the five-bar plane at the home orientation (cell centres).
 
     Evaluated through ``feasible`` on the ray q1 = 90 deg (O6 = (x, 0, rho)), whose every
@@ -252,7 +258,8 @@ def waist_measure(constraints: Constraints | None = None, n: int = 2_000_001) ->
     return float(total)
 
 
-def pappus_volume(master: HapticMaster, step: float, constraints: Constraints | None = None):
+def pappus_volume(master: HapticMaster, step: float,
+                  constraints: Constraints | None = None) -> float:
     """Workspace volume (m^3) at the home orientation by Pappus: ``|Phi| * sum rho dA`` over
     the planar region sampled at ``step`` (m).  Valid at the home orientation only, where the
     feasible set is (planar region) x (waist set); the voxel count converges to it."""
@@ -261,7 +268,8 @@ def pappus_volume(master: HapticMaster, step: float, constraints: Constraints | 
     return waist_measure(constraints) * moment
 
 
-def box_points(center, half, step: float) -> np.ndarray:
+def box_points(center: Sequence[float] | FloatArray, half: Sequence[float] | FloatArray,
+               step: float) -> FloatArray:
     """Points (n, 3) filling the box ``center +- half`` (m), faces included, spacing <= step."""
     axes = [np.linspace(c - h, c + h, max(2, int(np.ceil(2 * h / step)) + 1))
             for c, h in zip(center, half, strict=True)]
@@ -276,7 +284,9 @@ def _rotations(R):
     return [R] if R.ndim == 2 else list(R)
 
 
-def box_fits(master: HapticMaster, center, half, step: float = 0.01, R=None,
+def box_fits(master: HapticMaster, center: Sequence[float] | FloatArray,
+             half: Sequence[float] | FloatArray,
+             step: float = 0.01, R: ArrayLike | None = None,
              constraints: Constraints | None = None) -> bool:
     """Every point of the box (sampled at ``step``, faces included) is in the workspace at
     the orientation ``R`` (3, 3), or at every one of ``R`` (k, 3, 3).  The faces are tested
@@ -291,7 +301,9 @@ def box_fits(master: HapticMaster, center, half, step: float = 0.01, R=None,
                for Rk in _rotations(R))
 
 
-def largest_box(master: HapticMaster, center, shape=DEXTEROUS_BOX, step: float = 0.01, R=None,
+def largest_box(master: HapticMaster, center: Sequence[float] | FloatArray,
+                shape: ArrayLike = DEXTEROUS_BOX,
+                step: float = 0.01, R: ArrayLike | None = None,
                 constraints: Constraints | None = None, tol: float = 1e-3) -> float:
     """Largest scale s such that the box ``center +- s shape / 2`` fits (``box_fits``),
     by bisection to relative ``tol``.  ``shape`` (3,) full edges (m); default Table 4.2's
@@ -313,7 +325,7 @@ def largest_box(master: HapticMaster, center, shape=DEXTEROUS_BOX, step: float =
     return lo
 
 
-def tilted_orientations(tilt_deg: float = 30.0) -> np.ndarray:
+def tilted_orientations(tilt_deg: float = 30.0) -> FloatArray:
     """Home and +-tilt about x and about z (5, 3, 3): the orientation set of
     ``HapticMaster.dexterous_box`` and docs/kinematics.md."""
     from twin.kinematics import rotx, rotz
@@ -324,7 +336,7 @@ def tilted_orientations(tilt_deg: float = 30.0) -> np.ndarray:
 
 def report(master: HapticMaster | None = None, step: float = 0.01,
            constraints: Constraints | None = None, tilt_deg: float = 30.0,
-           margins=(0.0, 0.1, 0.2, 0.3, 0.4)) -> dict:
+           margins: Sequence[float] = (0.0, 0.1, 0.2, 0.3, 0.4)) -> dict[str, Any]:
     """JSON-able results of ``twin design workspace`` (SI units).
 
     Volumes: the voxel count at ``step`` and the Pappus integral at ``step / 4``; the

@@ -11,13 +11,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import DTypeLike
+
+from twin.kinematics._types import AnyArray, ArrayLike, FloatArray
 
 from . import _kernels as _k
 
 F64 = np.dtype(np.float64)
 
 
-def array(name: str, value, n: int) -> np.ndarray:
+def array(name: str, value: ArrayLike, n: int) -> FloatArray:
     """``value`` as a float64 array of shape ``(n,)`` or ``(..., n)`` (values not checked).
 
     Raises:
@@ -34,7 +37,7 @@ def array(name: str, value, n: int) -> np.ndarray:
     return arr
 
 
-def one(name: str, value, n: int) -> np.ndarray:
+def one(name: str, value: ArrayLike, n: int) -> FloatArray:
     """Like :func:`array` but for exactly one sample: shape ``(n,)`` only."""
     arr = array(name, value, n)
     if arr.ndim != 1:
@@ -44,7 +47,7 @@ def one(name: str, value, n: int) -> np.ndarray:
     return arr
 
 
-def rows(arr: np.ndarray, n: int) -> np.ndarray:
+def rows(arr: FloatArray, n: int) -> FloatArray:
     """A batch ``(..., n)`` as the C-contiguous ``(m, n)`` array the ``*_rows`` kernels take."""
     return np.ascontiguousarray(arr.reshape(-1, n))
 
@@ -62,7 +65,7 @@ def raise_for(name: str, status: int) -> None:
     raise ValueError(f"{name}: {_MESSAGES.get(status, f'invalid (kernel status {status})')}")
 
 
-def samples(name: str, value, n: int) -> np.ndarray:
+def samples(name: str, value: ArrayLike, n: int) -> FloatArray:
     """Validate ``value`` as finite samples of ``n`` numbers: shape ``(n,)`` or ``(..., n)``.
 
     Raises:
@@ -74,8 +77,8 @@ def samples(name: str, value, n: int) -> np.ndarray:
     return arr
 
 
-def spec(name: str, value, n: int | None = None, *, positive: bool = False,
-         nonnegative: bool = False) -> np.ndarray:
+def spec(name: str, value: ArrayLike, n: int | None = None, *, positive: bool = False,
+         nonnegative: bool = False) -> FloatArray:
     """Validate a constructor parameter: a finite 1-D float array (length ``n`` if given).
 
     A scalar is broadcast to length ``n``.
@@ -99,7 +102,7 @@ def spec(name: str, value, n: int | None = None, *, positive: bool = False,
     return arr
 
 
-def finite_scalar(name: str, value, *, positive: bool = False) -> float:
+def finite_scalar(name: str, value: float, *, positive: bool = False) -> float:
     """A finite float (``> 0`` if ``positive``)."""
     try:
         v = float(value)
@@ -112,7 +115,7 @@ def finite_scalar(name: str, value, *, positive: bool = False) -> float:
     return v
 
 
-def frozen(values, dtype=np.float64) -> np.ndarray:
+def frozen(values: ArrayLike, dtype: DTypeLike = np.float64) -> AnyArray:
     """A read-only array (results handed out as attributes must not be edited in place)."""
     arr = np.array(values, dtype=dtype)
     arr.setflags(write=False)

@@ -38,12 +38,15 @@ The arithmetic runs in the kernels ``drive_command``, ``drive_ideal_voltage`` an
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray, IntArray
+
 from . import _kernels as _k
 from . import _validate as _v
-from ._record import Record, field
+from ._record import Record
 from .encoders import MOTOR_NAMES
 from .motors import MASTER_PEAK_CURRENT
 
@@ -84,11 +87,31 @@ class DriveCommand(Record):
     __slots__ = ()
     _fields = (("voltage", np.float64), ("code", np.int64), ("direction", np.int64),
                ("current", np.float64), ("saturated", np.bool_))
-    voltage = field(0, "D/A output voltage (V), quantised and saturated, >= 0.")
-    code = field(1, "D/A code (voltage = code * lsb).")
-    direction = field(2, "DIR line, +1 or -1.")
-    current = field(3, "Signed current the drive delivers (A).")
-    saturated = field(4, "Whether the D/A code or the current limit clipped the command.")
+
+    @property
+    def voltage(self) -> FloatArray:
+        """D/A output voltage (V), quantised and saturated, >= 0."""
+        return self._data[0]
+
+    @property
+    def code(self) -> IntArray:
+        """D/A code (voltage = code * lsb)."""
+        return self._data[1]
+
+    @property
+    def direction(self) -> IntArray:
+        """DIR line, +1 or -1."""
+        return self._data[2]
+
+    @property
+    def current(self) -> FloatArray:
+        """Signed current the drive delivers (A)."""
+        return self._data[3]
+
+    @property
+    def saturated(self) -> BoolArray:
+        """Whether the D/A code or the current limit clipped the command."""
+        return self._data[4]
 
 
 class DriveBank:
@@ -117,11 +140,12 @@ class DriveBank:
         kernel_params: the kernels' constants, float64 (11, n), read-only (``_kernels``).
     """
 
-    def __init__(self, *, v_start=tuple(f[0] for f in _MASTER_FITS),
-                 i_start=tuple(f[1] for f in _MASTER_FITS),
-                 slope=tuple(f[2] for f in _MASTER_FITS), dac_bits=DAC_BITS,
-                 dac_range=DAC_RANGE, low_current="extrapolate", current_limit=None,
-                 names=MOTOR_NAMES):
+    def __init__(self, *, v_start: ArrayLike = tuple(f[0] for f in _MASTER_FITS),
+                 i_start: ArrayLike = tuple(f[1] for f in _MASTER_FITS),
+                 slope: ArrayLike = tuple(f[2] for f in _MASTER_FITS), dac_bits: int = DAC_BITS,
+                 dac_range: tuple[float, float] = DAC_RANGE, low_current: str = "extrapolate",
+                 current_limit: ArrayLike | None = None,
+                 names: Sequence[str] = MOTOR_NAMES) -> None:
         self.slope = _v.spec("slope", slope, positive=True)
         n = self.n = self.slope.size
         self.v_start = _v.spec("v_start", v_start, n, nonnegative=True)
@@ -177,19 +201,19 @@ class DriveBank:
                                                 limit))
 
     @classmethod
-    def master(cls, *, dac_bits=DAC_BITS, dac_range=DAC_RANGE,
-               low_current="extrapolate") -> DriveBank:
+    def master(cls, *, dac_bits: int = DAC_BITS, dac_range: tuple[float, float] = DAC_RANGE,
+               low_current: str = "extrapolate") -> DriveBank:
         """The prototype's drives: (B.2) waists, (B.1) shoulders, (B.3) roll, A-order;
         current limits at the peak currents of §4.2.3 (5.42, 2.74, 0.36 A)."""
         return cls(dac_bits=dac_bits, dac_range=dac_range, low_current=low_current,
                    current_limit=MASTER_PEAK_CURRENT)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"DriveBank(n={self.n}, dac_bits={self.dac_bits}, dac_range={self.dac_range}, "
                 f"low_current={self.low_current!r})")
 
     # -- the fits --------------------------------------------------------------------------
-    def ideal_voltage(self, current) -> np.ndarray:
+    def ideal_voltage(self, current: ArrayLike) -> FloatArray:
         """Command voltage of Appendix B for ``|current|`` (V), before the D/A.
 
         Neither quantised nor saturated: 2.74 A on a shoulder gives 16.216 V by (B.1).
@@ -209,7 +233,7 @@ class DriveBank:
             _v.raise_for("current", status)
         return v
 
-    def current_for_voltage(self, voltage) -> np.ndarray:
+    def current_for_voltage(self, voltage: ArrayLike) -> FloatArray:
         """Current magnitude (A) each drive delivers for a command ``voltage`` (V).
 
         The inverted fit, ``max(0, i_start + (V - v_start) / slope)``.
@@ -229,7 +253,7 @@ class DriveBank:
         return i
 
     # -- one control tick ----------------------------------------------------------------
-    def command(self, current) -> DriveCommand:
+    def command(self, current: ArrayLike) -> DriveCommand:
         """D/A voltages and DIR lines for desired currents, and what the drives deliver.
 
         Args:

@@ -33,8 +33,11 @@ and ``encoder_calibrate`` of ``twin.hardware._kernels`` on ``EncoderBank.kernel_
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+
+from twin.kinematics._types import AnyArray, ArrayLike, FloatArray, IntArray
 
 from . import _kernels as _k
 from . import _validate as _v
@@ -86,9 +89,10 @@ class EncoderBank:
         kernel_state: the kernels' state, int64 (n + 1,): offsets, calibrated flag.
     """
 
-    def __init__(self, *, counts_per_rev=MASTER_COUNTS_PER_REV, sign=MASTER_SIGN,
-                 preset=MASTER_PRESET, channel=MASTER_CHANNEL, names=MOTOR_NAMES,
-                 power_up_angles=None):
+    def __init__(self, *, counts_per_rev: ArrayLike = MASTER_COUNTS_PER_REV,
+                 sign: ArrayLike = MASTER_SIGN, preset: ArrayLike = MASTER_PRESET,
+                 channel: ArrayLike = MASTER_CHANNEL, names: Sequence[str] = MOTOR_NAMES,
+                 power_up_angles: ArrayLike | None = None) -> None:
         cpr = _v.spec("counts_per_rev", counts_per_rev, positive=True)
         n = cpr.size
         if not all(float(c).is_integer() for c in cpr):
@@ -129,16 +133,16 @@ class EncoderBank:
             self.power_up(power_up_angles)
 
     @classmethod
-    def master(cls, *, power_up_angles=None) -> EncoderBank:
+    def master(cls, *, power_up_angles: ArrayLike | None = None) -> EncoderBank:
         """The seven encoders of the prototype (Tables 4.1, 4.2), A-order."""
         return cls(power_up_angles=power_up_angles)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"EncoderBank(n={self.n}, counts_per_rev={self.counts_per_rev.tolist()}, "
                 f"calibrated={self.calibrated})")
 
     @property
-    def offset(self) -> np.ndarray:
+    def offset(self) -> IntArray:
         """Counter value at the kinematic zero's bin (0 when calibrated exactly)."""
         return _v.frozen(self.kernel_state[:self.n], np.int64)
 
@@ -149,7 +153,7 @@ class EncoderBank:
         return bool(self.kernel_state[self.n])
 
     # -- the physical counter ------------------------------------------------------------
-    def read(self, angles) -> np.ndarray:
+    def read(self, angles: ArrayLike) -> IntArray:
         """Counter values for the true motor angles (what the MultiQ-3 reports).
 
         Args:
@@ -174,7 +178,7 @@ class EncoderBank:
             _v.raise_for("angles", status)
         return counts
 
-    def power_up(self, angles) -> None:
+    def power_up(self, angles: ArrayLike) -> None:
         """Power-cycle the counters with the joints at ``angles`` (rad): they read 0 there.
 
         The bank is uncalibrated afterwards: decoded angles are relative to this posture
@@ -185,7 +189,7 @@ class EncoderBank:
         if status < 0:
             _v.raise_for("power_up_angles", status)
 
-    def calibrate(self, angles) -> None:
+    def calibrate(self, angles: ArrayLike) -> None:
         """Load the presets with the joints at ``angles`` (rad), the true calibration posture.
 
         The software assumes the joints stand exactly at ``calibration_angles``; if ``angles``
@@ -200,7 +204,7 @@ class EncoderBank:
             _v.raise_for("angles", status)
 
     # -- the software side ---------------------------------------------------------------
-    def decode(self, counts) -> np.ndarray:
+    def decode(self, counts: ArrayLike) -> FloatArray:
         """Motor angles (rad) from counter values: the centre of the counted bin.
 
         ``angle = sign * (counts + 0.5) * step``, so for a calibrated bank the error against
@@ -225,19 +229,19 @@ class EncoderBank:
             _v.raise_for("counts", status)
         return angles
 
-    def quantize(self, angles) -> np.ndarray:
+    def quantize(self, angles: ArrayLike) -> FloatArray:
         """``decode(read(angles))``: the angle the control software sees (rad)."""
         return self.decode(self.read(angles))
 
     # -- channel order -------------------------------------------------------------------
-    def by_channel(self, values) -> np.ndarray:
+    def by_channel(self, values: ArrayLike) -> AnyArray:
         """Reorder A-order values (..., n) into counter-channel order 0..n-1."""
         arr = np.asarray(values)
         if arr.ndim == 0 or arr.shape[-1] != self.n:
             raise ValueError(f"values: expected shape (..., {self.n}), got {arr.shape}")
         return arr[..., self._inv_channel]
 
-    def from_channels(self, values) -> np.ndarray:
+    def from_channels(self, values: ArrayLike) -> AnyArray:
         """Reorder channel-order values (..., n) into A-order (inverse of ``by_channel``)."""
         arr = np.asarray(values)
         if arr.ndim == 0 or arr.shape[-1] != self.n:

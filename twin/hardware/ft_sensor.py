@@ -31,9 +31,11 @@ import math
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
+
 from . import _kernels as _k
 from . import _validate as _v
-from ._record import Record, field
+from ._record import Record
 
 #: Force range (N), every force axis: §6.2.2.
 FORCE_RANGE = 65.0
@@ -59,8 +61,16 @@ class FTReading(Record):
 
     __slots__ = ()
     _fields = (("wrench", np.float64), ("saturated", np.bool_))
-    wrench = field(0, "[Fx, Fy, Fz, Tx, Ty, Tz] (N, N m), tared.")
-    saturated = field(1, "Whether each axis was clipped at its range.")
+
+    @property
+    def wrench(self) -> FloatArray:
+        """[Fx, Fy, Fz, Tx, Ty, Tz] (N, N m), tared."""
+        return self._data[0]
+
+    @property
+    def saturated(self) -> BoolArray:
+        """Whether each axis was clipped at its range."""
+        return self._data[1]
 
 
 class ForceTorqueSensor:
@@ -83,8 +93,10 @@ class ForceTorqueSensor:
             left, window length.
     """
 
-    def __init__(self, *, force_range=FORCE_RANGE, torque_range=TORQUE_RANGE, noise_std=0.0,
-                 bias=0.0, drift=0.0, rng=None):
+    def __init__(self, *, force_range: ArrayLike = FORCE_RANGE,
+                 torque_range: ArrayLike = TORQUE_RANGE, noise_std: ArrayLike = 0.0,
+                 bias: ArrayLike = 0.0, drift: ArrayLike = 0.0,
+                 rng: np.random.Generator | None = None) -> None:
         fr = _v.spec("force_range", force_range, 3, positive=True)
         tr = _v.spec("torque_range", torque_range, 3, positive=True)
         self.range = _v.frozen(np.concatenate([fr, tr]))
@@ -105,11 +117,12 @@ class ForceTorqueSensor:
         self.kernel_state = np.zeros(_k.FT_STATE_SIZE)
 
     @classmethod
-    def slave(cls, *, noise_std=0.0, bias=0.0, drift=0.0, rng=None) -> ForceTorqueSensor:
+    def slave(cls, *, noise_std: ArrayLike = 0.0, bias: ArrayLike = 0.0, drift: ArrayLike = 0.0,
+              rng: np.random.Generator | None = None) -> ForceTorqueSensor:
         """The slave's wrist sensor: +-65 N (§6.2.2), +-5 N m (estimate)."""
         return cls(noise_std=noise_std, bias=bias, drift=drift, rng=rng)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"ForceTorqueSensor(range={self.range.tolist()}, "
                 f"noise_std={self.noise_std.tolist()})")
 
@@ -120,7 +133,7 @@ class ForceTorqueSensor:
         return self._noisy
 
     @property
-    def offset(self) -> np.ndarray:
+    def offset(self) -> FloatArray:
         """The tare offset subtracted from every reading (N, N m)."""
         return _v.frozen(self.kernel_state[_k.FT_OFFSET:_k.FT_OFFSET + 6])
 
@@ -129,7 +142,7 @@ class ForceTorqueSensor:
         """Whether a tare window started by ``tare(n)`` is still collecting samples."""
         return self.kernel_state[_k.FT_LEFT] > 0.0
 
-    def read(self, raw_wrench, t) -> FTReading:
+    def read(self, raw_wrench: ArrayLike, t: float) -> FTReading:
         """One sample: the sensor's reading of the simulator's wrench at time ``t``.
 
         Args:
@@ -159,7 +172,7 @@ class ForceTorqueSensor:
             _v.raise_for("raw_wrench", status)
         return FTReading(wrench, sat)
 
-    def tare(self, n: int = TARE_SAMPLES, *, samples=None) -> None:
+    def tare(self, n: int = TARE_SAMPLES, *, samples: ArrayLike | None = None) -> None:
         """Zero the sensor on its current mean reading.
 
         Without ``samples``: average the next ``n`` readings (before any tare) and subtract

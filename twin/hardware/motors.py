@@ -23,7 +23,11 @@ The arithmetic runs in the kernels ``motor_torque``, ``motor_current_for_torque`
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
 
 from . import _kernels as _k
 from . import _validate as _v
@@ -60,11 +64,12 @@ class MotorBank:
         continuous_current: ``continuous_torque / kt`` (A).
     """
 
-    def __init__(self, *, kt=tuple(m["kt"] for m in _MASTER),
-                 continuous_torque=tuple(m["continuous"] for m in _MASTER),
-                 stall_torque=tuple(m["stall"] for m in _MASTER),
-                 peak_current=MASTER_PEAK_CURRENT,
-                 names=MOTOR_NAMES, types=MASTER_TYPES):
+    def __init__(self, *, kt: ArrayLike = tuple(m["kt"] for m in _MASTER),
+                 continuous_torque: ArrayLike = tuple(m["continuous"] for m in _MASTER),
+                 stall_torque: ArrayLike = tuple(m["stall"] for m in _MASTER),
+                 peak_current: ArrayLike = MASTER_PEAK_CURRENT,
+                 names: Sequence[str] = MOTOR_NAMES, types: Sequence[str] = MASTER_TYPES
+                 ) -> None:
         self.kt = _v.spec("kt", kt, positive=True)
         n = self.n = self.kt.size
         self.continuous_torque = _v.spec("continuous_torque", continuous_torque, n,
@@ -85,10 +90,10 @@ class MotorBank:
         """The prototype's seven maxon motors (Table 4.2, §4.2.3), A-order."""
         return cls()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"MotorBank(types={list(self.types)})"
 
-    def torque(self, current) -> np.ndarray:
+    def torque(self, current: ArrayLike) -> FloatArray:
         """Motor torques (N m) of armature currents (A), ``kt * current``.
 
         Args:
@@ -110,7 +115,7 @@ class MotorBank:
             _v.raise_for("current", status)
         return tau
 
-    def current_for_torque(self, torque) -> np.ndarray:
+    def current_for_torque(self, torque: ArrayLike) -> FloatArray:
         """Armature currents (A) that produce ``torque`` (N m), ``torque / kt``.
 
         Raises:
@@ -129,7 +134,8 @@ class MotorBank:
             _v.raise_for("torque", status)
         return i
 
-    def rms_monitor(self, time_constant, *, start_rms=0.0) -> RmsCurrentMonitor:
+    def rms_monitor(self, time_constant: ArrayLike, *,
+                    start_rms: ArrayLike = 0.0) -> RmsCurrentMonitor:
         """A :class:`RmsCurrentMonitor` on these motors' continuous currents."""
         return RmsCurrentMonitor(self.continuous_current, time_constant, start_rms=start_rms)
 
@@ -151,7 +157,8 @@ class RmsCurrentMonitor:
         start_rms: initial RMS estimate (A), scalar or one per motor.
     """
 
-    def __init__(self, continuous_current, time_constant, *, start_rms=0.0):
+    def __init__(self, continuous_current: ArrayLike, time_constant: ArrayLike, *,
+                 start_rms: ArrayLike = 0.0) -> None:
         self.continuous_current = _v.spec("continuous_current", continuous_current,
                                           positive=True)
         n = self.n = self.continuous_current.size
@@ -166,18 +173,18 @@ class RmsCurrentMonitor:
         self._dt = None  # the last step validated
 
     @property
-    def rms(self) -> np.ndarray:
+    def rms(self) -> FloatArray:
         """Current RMS estimate of each motor (A)."""
         return np.sqrt(self.kernel_state)
 
     @property
-    def over(self) -> np.ndarray:
+    def over(self) -> BoolArray:
         """Whether each motor's RMS estimate exceeds its continuous current."""
         over = np.empty(self.n, dtype=np.bool_)
         _k.rms_over(self.kernel_params, self.kernel_state, over)
         return over
 
-    def update(self, current, dt) -> np.ndarray:
+    def update(self, current: ArrayLike, dt: float) -> BoolArray:
         """Account for ``current`` (A, signed, shape ``(n,)``) held for ``dt`` seconds.
 
         Returns:

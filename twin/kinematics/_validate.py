@@ -8,18 +8,25 @@ enters instead of surfacing later as a silently wrong pose.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
+from typing import TypeVar
 
 import numpy as np
 
+from ._types import ArrayLike, FloatArray
+
 #: Tolerance on ||R^T R - I|| (max abs entry) and |det R - 1| for rotation inputs.
 ROTATION_TOL = 1e-6
+
+_T = TypeVar("_T")
 
 
 def _shape_str(trailing: tuple[int, ...]) -> str:
     return "(..., " + ", ".join(str(n) for n in trailing) + ")"
 
 
-def as_batch(name: str, value, trailing: tuple[int, ...], *, finite: bool = True) -> np.ndarray:
+def as_batch(name: str, value: ArrayLike, trailing: tuple[int, ...], *,
+             finite: bool = True) -> FloatArray:
     """Return ``value`` as a float64 array whose last dimensions equal ``trailing``.
 
     Args:
@@ -51,7 +58,7 @@ def as_batch(name: str, value, trailing: tuple[int, ...], *, finite: bool = True
     return arr
 
 
-def as_transform(name: str, value) -> np.ndarray:
+def as_transform(name: str, value: ArrayLike) -> FloatArray:
     """Validate a batch of homogeneous transforms (..., 4, 4) with a proper rotation block."""
     T = as_batch(name, value, (4, 4))
     if not np.allclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
@@ -60,7 +67,7 @@ def as_transform(name: str, value) -> np.ndarray:
     return T
 
 
-def check_rotation(name: str, R: np.ndarray, tol: float = ROTATION_TOL) -> None:
+def check_rotation(name: str, R: FloatArray, tol: float = ROTATION_TOL) -> None:
     """Raise if ``R`` (..., 3, 3) is not orthonormal with determinant +1 within ``tol``."""
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1), initial=0.0)
     det = np.linalg.det(R) if R.size else np.zeros(R.shape[:-2])
@@ -72,14 +79,14 @@ def check_rotation(name: str, R: np.ndarray, tol: float = ROTATION_TOL) -> None:
         )
 
 
-def as_rotation(name: str, value) -> np.ndarray:
+def as_rotation(name: str, value: ArrayLike) -> FloatArray:
     """Validate a batch of rotation matrices (..., 3, 3)."""
     R = as_batch(name, value, (3, 3))
     check_rotation(name, R)
     return R
 
 
-def choice(name: str, value, allowed) -> object:
+def choice(name: str, value: _T, allowed: Collection[_T]) -> _T:
     """Return ``value`` if it is one of ``allowed``, else raise listing the alternatives."""
     if value not in allowed:
         raise ValueError(f"{name}: {value!r} is not valid; choose one of {list(allowed)}")

@@ -55,6 +55,7 @@ from twin.kinematics._crs_kernels import (
     crs_within_limits,
     crs_within_limits_batch,
 )
+from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
 from twin.kinematics._validate import as_batch, as_transform
 
 __all__ = [
@@ -71,7 +72,7 @@ _F64 = np.dtype(np.float64)
 _Q_INF = "Q: contains infinite values (only NaN rows are allowed)"
 
 
-def _ready(x, shape) -> bool:
+def _ready(x: object, shape: tuple[int, ...]) -> bool:
     """Whether ``x`` can go to a kernel as it is: an ndarray of exactly ``shape``, float64
     (native order), C-contiguous, aligned and writeable (``flags.carray``).  Anything else
     is converted first; this keeps one compiled signature per kernel (numba types
@@ -79,7 +80,7 @@ def _ready(x, shape) -> bool:
     return type(x) is np.ndarray and x.dtype is _F64 and x.shape == shape and x.flags.carray
 
 
-def _kernel_array(x: np.ndarray) -> np.ndarray:
+def _kernel_array(x: np.ndarray) -> FloatArray:
     """A validated float64 array as the kernels take it (a copy only if it must be)."""
     if x.dtype is _F64 and x.flags.carray:
         return x
@@ -135,7 +136,7 @@ class CrsA465:
     # ------------------------------------------------------------------ kernel arrays
     _geom_cache = _select_cache = None  # (inputs, kernel arrays), set per instance
 
-    def _geometry(self) -> np.ndarray:
+    def _geometry(self) -> FloatArray:
         """[d1, a2, d4, d6] as a float64 array, rebuilt when they change (as the code before
         the kernels, which read them at every call, an instance or the class may change
         them)."""
@@ -145,7 +146,7 @@ class CrsA465:
             cache = self._geom_cache = (key, np.array(key, dtype=np.float64))
         return cache[1]
 
-    def _select_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+    def _select_arrays(self) -> tuple[FloatArray, FloatArray]:
         """(limits (6, 2), weights (6,)) as kernel arrays, rebuilt when ``joint_limits`` or
         ``EFFORT_WEIGHTS`` is not the array it was built from (an instance may replace
         them)."""
@@ -158,32 +159,32 @@ class CrsA465:
         return cache[2], cache[3]
 
     @property
-    def kernel_geometry(self) -> np.ndarray:
+    def kernel_geometry(self) -> FloatArray:
         """(4,) float64 [d1, a2, d4, d6], m: the ``geom`` argument of the kernels (a copy)."""
         return self._geometry().copy()
 
     @property
-    def kernel_limits(self) -> np.ndarray:
+    def kernel_limits(self) -> FloatArray:
         """(6, 2) float64 ``joint_limits`` (rad, Table-5.1 angles, without ``LIMIT_TOL``):
         the ``limits`` argument of ``crs_select``/``crs_within_limits`` (a copy)."""
         return self._select_arrays()[0].copy()
 
     @property
-    def kernel_weights(self) -> np.ndarray:
+    def kernel_weights(self) -> FloatArray:
         """(6,) float64 ``EFFORT_WEIGHTS``: the ``weights`` argument of ``crs_select``
         (a copy)."""
         return self._select_arrays()[1].copy()
 
     # ------------------------------------------------------------------ conversions
-    def to_robot_angles(self, q):
+    def to_robot_angles(self, q: ArrayLike) -> FloatArray:
         """Table-5.1 angles (..., 6) -> robot joint angles (..., 6), rad."""
         return as_batch("q", q, (6,)) - self.ROBOT_ZERO_OFFSET
 
-    def from_robot_angles(self, q_robot):
+    def from_robot_angles(self, q_robot: ArrayLike) -> FloatArray:
         """Robot joint angles (..., 6) -> Table-5.1 angles (..., 6), rad."""
         return as_batch("q_robot", q_robot, (6,)) + self.ROBOT_ZERO_OFFSET
 
-    def within_limits(self, q):
+    def within_limits(self, q: ArrayLike) -> np.bool_ | BoolArray:
         """True where every joint of ``q`` (..., 6, Table-5.1 angles, not wrapped) is within
         ``joint_limits`` +- ``LIMIT_TOL``: a numpy bool, or a bool array of shape (...)."""
         limits = self._select_arrays()[0]
@@ -199,7 +200,7 @@ class CrsA465:
         return ok
 
     # ------------------------------------------------------------------ forward
-    def forward(self, q):
+    def forward(self, q: ArrayLike) -> FloatArray:
         """Pose of the tool frame {6} in {0}, eq. (5.7).
 
         Args:
@@ -219,7 +220,7 @@ class CrsA465:
         crs_forward_batch(geom, q.reshape(-1, 6), T.reshape(-1, 4, 4))
         return T
 
-    def jacobian(self, q):
+    def jacobian(self, q: ArrayLike) -> FloatArray:
         """Geometric Jacobian of the tool point, column i = [z_{i-1} x (p - o_{i-1}); z_{i-1}].
 
         Args:
@@ -241,7 +242,7 @@ class CrsA465:
         return J
 
     # ------------------------------------------------------------------ inverse
-    def inverse(self, T):
+    def inverse(self, T: ArrayLike) -> FloatArray:
         """All eight inverse-kinematics solutions, thesis §5.3 (5.9)-(5.52), corrected.
 
         Args:
@@ -269,7 +270,7 @@ class CrsA465:
         return Q
 
     # ------------------------------------------------------------------ selection
-    def select(self, Q, q_prev):
+    def select(self, Q: ArrayLike, q_prev: ArrayLike) -> FloatArray:
         """Pick the solution nearest ``q_prev`` within joint limits (thesis §5.3 last para).
 
         Each joint of each candidate is shifted by a multiple of 2*pi to the equivalent

@@ -26,9 +26,12 @@ Methods accept one motor vector (3,) or any batch (..., 3).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
 
 from . import _master_kernels as _k
+from ._types import ArrayLike, FloatArray
 from ._validate import as_batch, choice
 
 _MODES = (1, -1)
@@ -36,14 +39,14 @@ _F64 = np.dtype(np.float64)
 
 
 # -- calling the kernels (shared with master.py) ----------------------------------------------
-def _is_one(value, n: int) -> bool:
+def _is_one(value: object, n: int) -> bool:
     """True for the fast path: an aligned, writeable, C-contiguous float64 array (n,), the
     one array type the kernels are compiled for (its finiteness is checked by the kernel)."""
     return (type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,)
             and value.flags.carray)
 
 
-def _c(arr: np.ndarray) -> np.ndarray:
+def _c(arr: np.ndarray) -> FloatArray:
     """``arr`` as an aligned, writeable, C-contiguous float64 array (a copy only if needed),
     so that the kernels see one array type and are compiled once."""
     if arr.dtype is _F64 and arr.flags.carray:
@@ -51,13 +54,14 @@ def _c(arr: np.ndarray) -> np.ndarray:
     return np.array(arr, dtype=np.float64, order="C")
 
 
-def _flat(arr: np.ndarray, trailing: tuple[int, ...]) -> tuple[tuple[int, ...], np.ndarray]:
+def _flat(arr: np.ndarray, trailing: tuple[int, ...]) -> tuple[tuple[int, ...], FloatArray]:
     """(leading shape, C-contiguous (N, *trailing) array) of a validated batch."""
     lead = arr.shape[:arr.ndim - len(trailing)]
     return lead, _c(arr.reshape((-1,) + trailing))
 
 
-def _map(single, batch, geom, q, n: int, out_tail: tuple[int, ...]) -> np.ndarray:
+def _map(single: Callable[..., None], batch: Callable[..., None], geom: FloatArray,
+         q: FloatArray, n: int, out_tail: tuple[int, ...]) -> FloatArray:
     """Run a per-pose kernel ``single(geom, q, out)`` on one validated input (n,) or its
     batched twin on a batch (..., n); returns out (..., *out_tail)."""
     if q.ndim == 1:
@@ -77,15 +81,41 @@ class _FiveBarBase:
     _geom: np.ndarray
 
     # geometry is read-only: the kernels' array is built once, at construction
-    l1 = property(lambda self: self._lengths[0], doc="half the shoulder spacing (m)")
-    l2 = property(lambda self: self._lengths[1], doc="proximal link on q3 (m)")
-    l3 = property(lambda self: self._lengths[2], doc="distal link on q3's arm (m)")
-    l4 = property(lambda self: self._lengths[3], doc="distal link on q2's arm (m)")
-    l5 = property(lambda self: self._lengths[4], doc="proximal link on q2 (m)")
-    assembly_mode = property(lambda self: self._assembly_mode)
-    working_mode = property(lambda self: self._working_mode)
+    @property
+    def l1(self) -> float:
+        """half the shoulder spacing (m)"""
+        return self._lengths[0]
 
-    def _set_geometry(self, code: float, lengths, assembly: float, wm_a: float, wm_b: float):
+    @property
+    def l2(self) -> float:
+        """proximal link on q3 (m)"""
+        return self._lengths[1]
+
+    @property
+    def l3(self) -> float:
+        """distal link on q3's arm (m)"""
+        return self._lengths[2]
+
+    @property
+    def l4(self) -> float:
+        """distal link on q2's arm (m)"""
+        return self._lengths[3]
+
+    @property
+    def l5(self) -> float:
+        """proximal link on q2 (m)"""
+        return self._lengths[4]
+
+    @property
+    def assembly_mode(self) -> int:
+        return self._assembly_mode
+
+    @property
+    def working_mode(self) -> int | tuple[int, ...]:
+        return self._working_mode
+
+    def _set_geometry(self, code: float, lengths: Sequence[float] | FloatArray, assembly: float,
+                      wm_a: float, wm_b: float) -> None:
         self._lengths = tuple(float(v) for v in lengths)
         g = np.full(_k.GEOMETRY_SIZE, np.nan)
         g[_k.KIND] = code
@@ -94,11 +124,12 @@ class _FiveBarBase:
         self._geom = g
 
     @property
-    def kernel_geometry(self) -> np.ndarray:
+    def kernel_geometry(self) -> FloatArray:
         """The geometry array of the kernels (a copy; layout in ``_master_kernels``)."""
         return self._geom.copy()
 
-    def plane_coordinates(self, q):
+    def plane_coordinates(self, q: ArrayLike
+                          ) -> tuple[float, float] | tuple[FloatArray, FloatArray]:
         """Plane coordinates ``(x, rho)`` of O3, each (...,) (m), from motor angles ``q``
         (..., 3) (the waist angle does not enter); NaN where the loop cannot close."""
         q = as_batch("q", q, (3,))
@@ -110,7 +141,7 @@ class _FiveBarBase:
         return out[:, 0].reshape(lead), out[:, 1].reshape(lead)
 
     # -- public 3-D API -----------------------------------------------------------------------
-    def forward(self, q) -> np.ndarray:
+    def forward(self, q: ArrayLike) -> FloatArray:
         """End point O3 in {b} (..., 3) (m) from motor angles ``q`` (..., 3) (rad).
 
         NaN where the two distal links cannot meet (elbows farther apart than l3 + l4).
@@ -118,7 +149,7 @@ class _FiveBarBase:
         q = as_batch("q", q, (3,))
         return _map(_k.fivebar_forward, _k.fivebar_forward_batch, self._geom, q, 3, (3,))
 
-    def inverse(self, p) -> np.ndarray:
+    def inverse(self, p: ArrayLike) -> FloatArray:
         """Motor angles (..., 3) placing O3 at ``p`` (..., 3) in {b}; NaN where unreachable.
 
         The waist solution keeps the end point on the positive radial side (rho > 0):
@@ -128,7 +159,7 @@ class _FiveBarBase:
         p = as_batch("p", p, (3,))
         return _map(_k.fivebar_inverse, _k.fivebar_inverse_batch, self._geom, p, 3, (3,))
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> FloatArray:
         """``qdot = J pdot``: (..., 3, 3), rows q1, q2, q3, columns the {b} axes (rad/m).
 
         Row q1 is ``n / rho`` (the waist sees only the velocity normal to the plane); rows
@@ -137,19 +168,19 @@ class _FiveBarBase:
         q = as_batch("q", q, (3,))
         return _map(_k.fivebar_jacobian, _k.fivebar_jacobian_batch, self._geom, q, 3, (3, 3))
 
-    def inverse_jacobian(self, q) -> np.ndarray:
+    def inverse_jacobian(self, q: ArrayLike) -> FloatArray:
         """``pdot = J^-1 qdot`` (3.146): (..., 3, 3), column k is dO3/dq_k in {b} (m/rad)."""
         q = as_batch("q", q, (3,))
         return _map(_k.fivebar_inverse_jacobian, _k.fivebar_inverse_jacobian_batch,
                     self._geom, q, 3, (3, 3))
 
-    def distal_frame(self, q) -> np.ndarray:
+    def distal_frame(self, q: ArrayLike) -> FloatArray:
         """Rotation of frame {3} in {b} (..., 3, 3): x3 along l3, z3 the plane normal (3.132)."""
         q = as_batch("q", q, (3,))
         return _map(_k.fivebar_distal_frame, _k.fivebar_distal_frame_batch, self._geom, q, 3,
                     (3, 3))
 
-    def singularity_distance(self, q) -> np.ndarray:
+    def singularity_distance(self, q: ArrayLike) -> FloatArray:
         """Reciprocal condition number of ``inverse_jacobian`` (..., ) in [0, 1].
 
         Its columns all have units m/rad, so the ratio is dimensionally sound.  It falls to 0
@@ -186,7 +217,8 @@ class FiveBar(_FiveBarBase):
 
     kind = "general"
 
-    def __init__(self, l1, l2, l3, l4, l5, *, assembly_mode=1, working_mode=(1, 1)):
+    def __init__(self, l1: float, l2: float, l3: float, l4: float, l5: float, *,
+                 assembly_mode: int = 1, working_mode: Sequence[int] = (1, 1)) -> None:
         lengths = np.array([l1, l2, l3, l4, l5], dtype=float)
         if not np.all(np.isfinite(lengths)) or lengths[0] < 0 or np.any(lengths[1:] <= 0):
             raise ValueError(f"lengths: need finite l1 >= 0 and l2..l5 > 0 (m), got "
@@ -201,15 +233,16 @@ class FiveBar(_FiveBarBase):
         self._set_geometry(code, lengths, assembly_mode, *self._working_mode)
 
     @classmethod
-    def modified(cls, l2, l3, l4, l5, **kw) -> FiveBar:
+    def modified(cls, l2: float, l3: float, l4: float, l5: float,
+                 **kw: int | Sequence[int]) -> FiveBar:
         """The modified five-bar of §3.4 (coaxial shoulders, l1 = 0)."""
         return cls(0.0, l2, l3, l4, l5, **kw)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"FiveBar(l1={self.l1}, l2={self.l2}, l3={self.l3}, l4={self.l4}, l5={self.l5}, "
                 f"assembly_mode={self.assembly_mode}, working_mode={self.working_mode})")
 
-    def elbows(self, q):
+    def elbows(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Elbows O2 (end of l2) and O4 (end of l5) in {b}, each (..., 3)."""
         q = as_batch("q", q, (3,))
         if q.ndim == 1:
@@ -239,7 +272,7 @@ class ExtendedFiveBar(_FiveBarBase):
 
     kind = "extended"
 
-    def __init__(self, l2, l3, l5, *, working_mode=1):
+    def __init__(self, l2: float, l3: float, l5: float, *, working_mode: int = 1) -> None:
         lengths = np.array([l2, l3, l5], dtype=float)
         if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
             raise ValueError(f"lengths: l2, l3, l5 must be positive finite lengths (m), got "
@@ -249,6 +282,6 @@ class ExtendedFiveBar(_FiveBarBase):
         l2, l3, l5 = lengths
         self._set_geometry(_k.EXTENDED, (0.0, l2, l3, l2, l5), 1.0, working_mode, 1.0)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"ExtendedFiveBar(l2={self.l2}, l3={self.l3}, l5={self.l5}, "
                 f"working_mode={self.working_mode})")

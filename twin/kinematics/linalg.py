@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._types import ArrayLike, FloatArray
 from ._validate import as_batch
 
 
-def block_inverse(A, split: int | None = None) -> np.ndarray:
+def block_inverse(A: ArrayLike, split: int | None = None) -> FloatArray:
     """Inverse of square matrices (..., n, n) by the block steps R1..R7 of Appendix A.1.
 
     With A = [[A11, A12], [A21, A22]] split after row/column ``split`` (default n // 2):

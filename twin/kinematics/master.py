@@ -26,9 +26,12 @@ component-wise float code the kernels replaced (commit 563e1c4) bit for bit
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from . import _master_kernels as _k
+from ._types import ArrayLike, FloatArray
 from ._validate import as_batch, as_transform, choice
 from .fivebar import _F64, ExtendedFiveBar, FiveBar, _c, _flat, _is_one
 
@@ -50,7 +53,7 @@ _CONFIGS = {
 _NOT_FINITE = "{}: contains NaN or infinite values"  # as _validate.as_batch words it
 
 
-def min_norm_torques(J, wrench):
+def min_norm_torques(J: ArrayLike, wrench: ArrayLike) -> FloatArray:
     """tau = J (J^T J)^-1 wrench (..., m): the minimum-norm tau with J^T tau = wrench.
 
     ``J`` (..., m, n), ``wrench`` (n,) or broadcastable to J's batch (..., n).  Solved by
@@ -93,7 +96,7 @@ class HapticMaster:
     kernels = _k
 
     def __init__(self, config: int = 3, *, l6: float = 0.080, l7: float = 0.080,
-                 home_reach: float | None = None):
+                 home_reach: float | None = None) -> None:
         choice("config", config, tuple(_CONFIGS))
         spec = _CONFIGS[config]
         self.config = config
@@ -115,26 +118,31 @@ class HapticMaster:
         self.home = home
 
     # geometry is read-only: the kernels' array is built once, at construction
-    l6 = property(lambda self: float(self._geom[_k.L6]),
-                  doc="half the distance between the five-bar bases (m)")
-    l7 = property(lambda self: float(self._geom[_k.L7]),
-                  doc="half the stylus length between the tip joints (m)")
+    @property
+    def l6(self) -> float:
+        """half the distance between the five-bar bases (m)"""
+        return float(self._geom[_k.L6])
 
     @property
-    def kernel_geometry(self) -> np.ndarray:
+    def l7(self) -> float:
+        """half the stylus length between the tip joints (m)"""
+        return float(self._geom[_k.L7])
+
+    @property
+    def kernel_geometry(self) -> FloatArray:
         """The geometry array (float64, ``_master_kernels.GEOMETRY_SIZE``) that the kernels
         take as their first argument: five-bar type, l1..l5, modes, l6, l7 (a copy)."""
         return self._geom.copy()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"HapticMaster(config={self.config}, fivebar={self.fivebar!r})"
 
-    def _batch(self, q):
+    def _batch(self, q: FloatArray) -> tuple[tuple[int, ...], FloatArray]:
         """(leading shape, C-contiguous (N, 7)) of a validated batch of motor angles."""
         return _flat(q, (7,))
 
     # -- forward ------------------------------------------------------------------------------
-    def tips(self, q):
+    def tips(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Top and bottom five-bar tips in {B}, each (..., 3), from the six five-bar motors."""
         if not _is_one(q, 7):
             q = as_batch("q", q, (7,))
@@ -149,7 +157,7 @@ class HapticMaster:
             raise ValueError(_NOT_FINITE.format("q"))
         return top, bot
 
-    def closure_residual(self, q) -> np.ndarray:
+    def closure_residual(self, q: ArrayLike) -> FloatArray:
         """Tip distance minus the stylus length 2*l7 (m), (...,).  Zero for a closed reading."""
         if not _is_one(q, 7):
             q = as_batch("q", q, (7,))
@@ -165,7 +173,8 @@ class HapticMaster:
             raise ValueError(_NOT_FINITE.format("q"))
         return np.asarray(res)
 
-    def forward(self, q, *, return_residual: bool = False):
+    def forward(self, q: ArrayLike, *, return_residual: bool = False
+                ) -> FloatArray | tuple[FloatArray, FloatArray]:
         """Stylus frame {6} in {B} (..., 4, 4) from motor angles A1..A7 (..., 7) (rad).
 
         Readings that do not close (|tips| != 2 l7) are fitted in least squares: the segment of
@@ -196,7 +205,7 @@ class HapticMaster:
             raise ValueError(_NOT_FINITE.format("q"))
         return (T, np.asarray(res)) if return_residual else T
 
-    def wrist_angles(self, q) -> np.ndarray:
+    def wrist_angles(self, q: ArrayLike) -> FloatArray:
         """Wrist joint angles [theta4, theta5, theta6] (..., 3) (rad) of a reading.
 
         theta5 turns x4 into z5 about z4, theta6 turns y5 into j6 about z5: (3.173)-(3.174)
@@ -216,7 +225,7 @@ class HapticMaster:
         return out
 
     # -- inverse ------------------------------------------------------------------------------
-    def inverse(self, T) -> np.ndarray:
+    def inverse(self, T: ArrayLike) -> FloatArray:
         """Motor angles A1..A7 (..., 7) for stylus poses ``T_B_6`` (..., 4, 4).
 
         Tips at O6 +- l7 j6 ((3.175)-(3.176), with the wrist at the top tip), each five-bar by
@@ -247,7 +256,7 @@ class HapticMaster:
         return q.reshape(lead + (7,))
 
     # -- differential -------------------------------------------------------------------------
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> FloatArray:
         """``qdot = J [v; w]`` (..., 7, 6): v, w of O6 / the stylus in {B}.
 
         Tip velocities (3.71)-(3.72) with the wrist at the top: top = v - l7 S(j6) w,
@@ -269,7 +278,7 @@ class HapticMaster:
             raise ValueError(_NOT_FINITE.format("q"))
         return J
 
-    def joint_torques(self, q, wrench) -> np.ndarray:
+    def joint_torques(self, q: ArrayLike, wrench: ArrayLike) -> FloatArray:
         """Motor torques (..., 7) (N m) rendering ``wrench = [f; m]`` at O6 in {B} (N, N m).
 
         The minimum-norm solution of J^T tau = wrench, tau = J (J^T J)^-1 wrench: the right
@@ -302,7 +311,8 @@ class HapticMaster:
         _k.master_joint_torques_batch(self._geom, Q, W, tau)
         return tau.reshape(lead + (7,))
 
-    def _distance(self, q, single, batch):
+    def _distance(self, q: ArrayLike, single: Callable[..., float],
+                  batch: Callable[..., None]) -> float | FloatArray:
         q = as_batch("q", q, (7,))
         if q.ndim == 1:
             return single(self._geom, _c(q))
@@ -311,18 +321,18 @@ class HapticMaster:
         batch(self._geom, Q, out)
         return out.reshape(lead)
 
-    def fivebar_distance(self, q) -> np.ndarray:
+    def fivebar_distance(self, q: ArrayLike) -> np.float64 | FloatArray:
         """Smaller of the two five-bars' reciprocal condition numbers (..., ), in [0, 1]."""
         d = self._distance(q, _k.master_fivebar_distance, _k.master_fivebar_distance_batch)
         return np.float64(d) if np.ndim(d) == 0 else d
 
-    def wrist_distance(self, q) -> np.ndarray:
+    def wrist_distance(self, q: ArrayLike) -> FloatArray:
         """Smaller of the wrist margins |sin angle(j6, z4)| (theta6 at 90 deg) and
         |sin angle(z3, z6)| (the roll axis along z6, where theta4 is undefined) (..., )."""
         return np.asarray(self._distance(q, _k.master_wrist_distance,
                                          _k.master_wrist_distance_batch))
 
-    def singularity_distance(self, q) -> np.ndarray:
+    def singularity_distance(self, q: ArrayLike) -> np.float64 | FloatArray:
         """min(fivebar_distance, wrist_distance) (..., ), in [0, 1]; 0 at any singularity."""
         d = self._distance(q, _k.master_singularity_distance,
                            _k.master_singularity_distance_batch)
@@ -330,7 +340,7 @@ class HapticMaster:
 
     # -- workspace ----------------------------------------------------------------------------
     def random_poses(self, n: int, rng: np.random.Generator,
-                     tilt: float = np.radians(30.0)) -> np.ndarray:
+                     tilt: float = np.radians(30.0)) -> FloatArray:
         """``n`` poses (n, 4, 4): positions uniform in the dexterous box around home,
         orientations within ``tilt`` (rad) of home about a uniformly random axis."""
         from .rotations import exp_so3
@@ -343,7 +353,7 @@ class HapticMaster:
         T[:, 3, 3] = 1.0
         return T
 
-    def dexterous_box(self, n: int = 5, tilt: float = 0.0) -> np.ndarray:
+    def dexterous_box(self, n: int = 5, tilt: float = 0.0) -> FloatArray:
         """Poses (N, 4, 4) sampling the dexterous box (n per axis) around the home position,
         each at the home orientation and, if ``tilt`` > 0, tilted by +-tilt about x and z."""
         axes = [np.linspace(-h, h, n) for h in DEXTEROUS_HALF_EXTENTS]
@@ -363,7 +373,7 @@ class HapticMaster:
         return T.reshape(-1, 4, 4)
 
 
-def pose_error(T_a, T_b) -> tuple[np.ndarray, np.ndarray]:
+def pose_error(T_a: FloatArray, T_b: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(position error m, orientation error rad) between transforms (..., 4, 4)."""
     from .rotations import log_so3
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, FloatArray
 from twin.kinematics._validate import as_batch, as_rotation
 
 #: |sin theta| (ZYZ) or |cos pitch| (RPY) at or below which the decomposition is treated as
@@ -33,11 +34,11 @@ SINGULAR_TOL = 1e-15
 QUAT_MIN_NORM = 1e-12
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:  # to [-pi, pi)
+def _wrap(a: FloatArray) -> FloatArray:  # to [-pi, pi)
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _axis_rot(a, i: int, j: int) -> np.ndarray:
+def _axis_rot(a: ArrayLike, i: int, j: int) -> FloatArray:
     a = as_batch("a", a, ())
     c, s = np.cos(a), np.sin(a)
     R = np.zeros(a.shape + (3, 3))
@@ -47,22 +48,22 @@ def _axis_rot(a, i: int, j: int) -> np.ndarray:
     return R
 
 
-def rotx(a) -> np.ndarray:
+def rotx(a: ArrayLike) -> FloatArray:
     """Rotation by ``a`` (...) radians about x. Returns (..., 3, 3)."""
     return _axis_rot(a, 1, 2)
 
 
-def roty(a) -> np.ndarray:
+def roty(a: ArrayLike) -> FloatArray:
     """Rotation by ``a`` (...) radians about y. Returns (..., 3, 3)."""
     return _axis_rot(a, 2, 0)
 
 
-def rotz(a) -> np.ndarray:
+def rotz(a: ArrayLike) -> FloatArray:
     """Rotation by ``a`` (...) radians about z. Returns (..., 3, 3)."""
     return _axis_rot(a, 0, 1)
 
 
-def euler_zyz_to_matrix(angles) -> np.ndarray:
+def euler_zyz_to_matrix(angles: ArrayLike) -> FloatArray:
     """ZYZ Euler angles to a rotation matrix (thesis A.2.1, with the C_theta erratum fixed).
 
     Args:
@@ -75,7 +76,7 @@ def euler_zyz_to_matrix(angles) -> np.ndarray:
     return rotz(a[..., 0]) @ roty(a[..., 1]) @ rotz(a[..., 2])
 
 
-def matrix_to_euler_zyz(R) -> np.ndarray:
+def matrix_to_euler_zyz(R: ArrayLike) -> FloatArray:
     """Rotation matrix to ZYZ Euler angles ``[phi, theta, psi]`` (A.2.1), ``theta in [0, pi]``.
 
     At ``sin(theta) <= SINGULAR_TOL`` only ``phi + psi`` (theta = 0) or ``phi - psi``
@@ -100,7 +101,7 @@ def matrix_to_euler_zyz(R) -> np.ndarray:
     return np.stack([_wrap(phi), theta, _wrap(psi)], axis=-1)
 
 
-def rpy_to_matrix(rpy) -> np.ndarray:
+def rpy_to_matrix(rpy: ArrayLike) -> FloatArray:
     """Roll-pitch-yaw (thesis figure convention, see module docstring) to a rotation matrix.
 
     Args:
@@ -113,7 +114,7 @@ def rpy_to_matrix(rpy) -> np.ndarray:
     return rotz(a[..., 0]) @ roty(a[..., 1]) @ rotx(a[..., 2])
 
 
-def matrix_to_rpy(R) -> np.ndarray:
+def matrix_to_rpy(R: ArrayLike) -> FloatArray:
     """Rotation matrix to ``[roll (z), pitch (y), yaw (x)]`` with pitch in [-pi/2, pi/2].
 
     At gimbal lock (``cos(pitch) <= SINGULAR_TOL``) yaw is set to 0 and roll carries
@@ -138,7 +139,7 @@ def matrix_to_rpy(R) -> np.ndarray:
     return np.stack([_wrap(roll), pitch, _wrap(yaw)], axis=-1)
 
 
-def quat_to_matrix(q) -> np.ndarray:
+def quat_to_matrix(q: ArrayLike) -> FloatArray:
     """Unit quaternion to rotation matrix (thesis A.2.3 formulas).
 
     Args:
@@ -163,7 +164,7 @@ def quat_to_matrix(q) -> np.ndarray:
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def matrix_to_quat(R) -> np.ndarray:
+def matrix_to_quat(R: ArrayLike) -> FloatArray:
     """Rotation matrix to unit quaternion ``[w, x, y, z]``, ``w >= 0``, by Shepperd's method.
 
     The thesis's inverse (A.2.3) divides by ``4 v0`` and fails as ``v0 = w -> 0`` (rotation by
@@ -191,7 +192,7 @@ def matrix_to_quat(R) -> np.ndarray:
     return np.where(q[..., :1] < 0.0, -q, q)
 
 
-def quat_multiply(a, b) -> np.ndarray:
+def quat_multiply(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Hamilton product ``a * b`` of scalar-first quaternions (..., 4); batch dims broadcast.
 
     ``quat_to_matrix(quat_multiply(a, b)) == quat_to_matrix(a) @ quat_to_matrix(b)``.
@@ -202,17 +203,17 @@ def quat_multiply(a, b) -> np.ndarray:
     return np.concatenate([w, w1 * v2 + w2 * v1 + np.cross(v1, v2)], axis=-1)
 
 
-def quat_wxyz_to_xyzw(q) -> np.ndarray:
+def quat_wxyz_to_xyzw(q: ArrayLike) -> FloatArray:
     """Reorder scalar-first ``[w, x, y, z]`` to scalar-last ``[x, y, z, w]`` (Foxglove/ROS)."""
     return np.roll(as_batch("q", q, (4,)), -1, axis=-1)
 
 
-def quat_xyzw_to_wxyz(q) -> np.ndarray:
+def quat_xyzw_to_wxyz(q: ArrayLike) -> FloatArray:
     """Reorder scalar-last ``[x, y, z, w]`` (Foxglove/ROS) to scalar-first ``[w, x, y, z]``."""
     return np.roll(as_batch("q", q, (4,)), 1, axis=-1)
 
 
-def skew(v) -> np.ndarray:
+def skew(v: ArrayLike) -> FloatArray:
     """Cross-product matrix: ``skew(v) @ u == cross(v, u)``. (..., 3) -> (..., 3, 3)."""
     v = as_batch("v", v, (3,))
     x, y, z = np.moveaxis(v, -1, 0)
@@ -220,19 +221,19 @@ def skew(v) -> np.ndarray:
     return np.stack([np.stack(r, -1) for r in ([o, -z, y], [z, o, -x], [-y, x, o])], -2)
 
 
-def _vee2(R: np.ndarray) -> np.ndarray:
+def _vee2(R: FloatArray) -> FloatArray:
     """vee(R - R^T) = 2 sin(angle) axis."""
     A = R - np.swapaxes(R, -1, -2)
     return np.stack([A[..., 2, 1], A[..., 0, 2], A[..., 1, 0]], axis=-1)
 
 
-def _angle(R: np.ndarray) -> np.ndarray:
+def _angle(R: FloatArray) -> FloatArray:
     s = 0.5 * np.linalg.norm(_vee2(R), axis=-1)
     c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
     return np.arctan2(s, c)
 
 
-def rotation_angle(R) -> np.ndarray:
+def rotation_angle(R: ArrayLike) -> FloatArray:
     """Angle in [0, pi] of (..., 3, 3) ``R``, ``atan2(|vee(R - R^T)|/2, (tr R - 1)/2)``.
 
     Unlike ``arccos((tr R - 1)/2)`` this is accurate near 0 and near pi.
@@ -240,13 +241,13 @@ def rotation_angle(R) -> np.ndarray:
     return _angle(as_rotation("R", R))
 
 
-def orientation_error(R_a, R_b) -> np.ndarray:
+def orientation_error(R_a: ArrayLike, R_b: ArrayLike) -> FloatArray:
     """Angle in [0, pi] of the relative rotation ``R_a^T R_b``; batch dims broadcast."""
     R_a, R_b = as_rotation("R_a", R_a), as_rotation("R_b", R_b)
     return _angle(np.swapaxes(R_a, -1, -2) @ R_b)
 
 
-def exp_so3(w) -> np.ndarray:
+def exp_so3(w: ArrayLike) -> FloatArray:
     """Rotation vector (..., 3) to rotation matrix (..., 3, 3) by Rodrigues' formula.
 
     ``R = I + A K + B K^2`` with ``K = skew(w)``, ``A = sin t / t``, ``B = (1 - cos t) / t^2``;
@@ -262,7 +263,7 @@ def exp_so3(w) -> np.ndarray:
     return np.eye(3) + A * K + B * (K @ K)
 
 
-def log_so3(R) -> np.ndarray:
+def log_so3(R: ArrayLike) -> FloatArray:
     """Rotation matrix (..., 3, 3) to rotation vector ``angle * axis`` (..., 3), angle in [0, pi].
 
     For angles above pi/2 the axis comes from the symmetric part

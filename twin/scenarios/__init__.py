@@ -3,9 +3,24 @@ turns the parameters into a loop configuration, an operator script and external 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
-from .params import Param, ParamError, load
+import numpy as np
+from numpy.typing import NDArray
+
+from .params import Param, ParamError, ParamValue, load
+
+#: The operator's hand motion: t (s) -> (T_B_hand (4, 4), twist (6,)) or None (hand off the
+#: stylus); the scripts of ``.scripts`` also have ``batch(ts)`` (``twin.sim.operator.Script``).
+HandScript = Callable[[float], tuple[NDArray[np.float64], NDArray[np.float64]] | None]
+#: What a builder returns: (``twin.teleop.loop.LoopConfig``, the operator's script, a
+#: ``twin.teleop.loop.Push`` or None).  The loop's classes are not imported here (listing
+#: or validating scenarios imports no numba, no simulator), so they are ``Any`` in the tuple.
+Built = tuple[Any, HandScript, Any]
+#: A scenario's builder: validated parameters -> :data:`Built`.
+Builder = Callable[[dict[str, ParamValue]], Built]
 
 # The builders import the controllers, kinematics and scripts when a scenario is built, so
 # that listing or validating scenarios (``twin run --list``) imports no numba, no simulator.
@@ -15,16 +30,16 @@ from .params import Param, ParamError, load
 class Scenario:
     name: str
     doc: str
-    schema: dict
-    build: object  # params -> (LoopConfig, script, push)
+    schema: dict[str, Param]
+    build: Builder  # params -> (LoopConfig, script, push)
 
 
-def _common():
+def _common() -> dict[str, Param]:
     return {"duration": Param(float, 0.01, 600.0, doc="simulated time (s)"),
             "seed": Param(int, 0, 2**31 - 1, doc="seed of every random number")}
 
 
-def _build_idle(p):
+def _build_idle(p: dict[str, ParamValue]) -> Built:
     from twin.controllers.master import MasterConfig
     from twin.kinematics import HapticMaster
     from twin.teleop.loop import LoopConfig
@@ -40,7 +55,7 @@ def _build_idle(p):
     return cfg, hold_then_release(T, p["release_at"]), None
 
 
-def _build_free_motion(p):
+def _build_free_motion(p: dict[str, ParamValue]) -> Built:
     from twin.controllers.master import MasterConfig
     from twin.controllers.slave import SlaveConfig
     from twin.teleop.loop import LoopConfig
@@ -55,7 +70,7 @@ def _build_free_motion(p):
     return cfg, free_motion_script(p), None
 
 
-def _build_force_feedback(p):
+def _build_force_feedback(p: dict[str, ParamValue]) -> Built:
     import numpy as np
 
     from twin.controllers.mapping import R_MAP_DEFAULT
@@ -70,7 +85,7 @@ def _build_force_feedback(p):
     # The push on the tool, in the slave base frame, that maps onto master x, y, z.
     dirs = [R_MAP_DEFAULT[:, k] for k in range(3)]
 
-    def force(t):
+    def force(t: float) -> NDArray[np.float64]:
         k = int((t - 1.0) // period) if t >= 1.0 else -1
         if not 0 <= k < 3:
             return np.zeros(3)
@@ -83,7 +98,7 @@ def _build_force_feedback(p):
     return cfg, hold_still(dev.home_pose), Push(force=force)
 
 
-def _build_contact(p):
+def _build_contact(p: dict[str, ParamValue]) -> Built:
     from twin.controllers.mapping import Q_READY
     from twin.controllers.master import MasterConfig
     from twin.kinematics import CrsA465, HapticMaster
@@ -144,7 +159,8 @@ def get(name: str) -> Scenario:
     return SCENARIOS[name]
 
 
-def parameters(name: str, overrides=None, duration=None, seed=None) -> dict:
+def parameters(name: str, overrides: Iterable[str] | None = None, duration: float | None = None,
+               seed: int | None = None) -> dict[str, ParamValue]:
     """Validated parameters of ``name``: file, then ``--set`` overrides, then the CLI's
     ``--duration`` and ``--seed``."""
     sc = get(name)

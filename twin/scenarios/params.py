@@ -15,6 +15,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
+#: The value of a parameter: the schema's ``type`` (bool, int, float or str).
+ParamValue = bool | int | float | str
+
 
 class ParamError(ValueError):
     """A scenario parameter that is unknown, of the wrong type or out of range."""
@@ -25,10 +28,10 @@ class Param:
     type: type
     lo: float | None = None
     hi: float | None = None
-    choices: tuple | None = None
+    choices: tuple[ParamValue, ...] | None = None
     doc: str = ""
 
-    def check(self, key: str, value):
+    def check(self, key: str, value: ParamValue) -> ParamValue:
         if self.type is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if (self.type is not bool and isinstance(value, bool)) or not isinstance(value, self.type):
@@ -41,7 +44,7 @@ class Param:
             raise ParamError(f"{key}: {value!r} is outside [{self.lo}, {self.hi}]")
         return value
 
-    def parse(self, key: str, text: str):
+    def parse(self, key: str, text: str) -> ParamValue:
         """Convert a ``--set`` string to this parameter's type."""
         try:
             if self.type is bool:
@@ -54,7 +57,8 @@ class Param:
             raise ParamError(f"{key}: expected {self.type.__name__}, got {text!r}") from None
 
 
-def load(name: str, schema: dict[str, Param], overrides: list[str] | None = None) -> dict:
+def load(name: str, schema: dict[str, Param],
+         overrides: list[str] | None = None) -> dict[str, ParamValue]:
     """Parameters of scenario ``name``: its TOML file, then ``key=value`` overrides."""
     path = HERE / f"{name.replace('-', '_')}.toml"
     try:

@@ -11,11 +11,20 @@ scripts they replaced.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 
 from twin._jit import njit
 from twin.kinematics import HapticMaster
+from twin.kinematics._types import ArrayLike, FloatArray
+
+from .params import ParamValue
+
+#: One segment of a :class:`SegmentScript`: (axis 0-5, amplitude m or rad, omega rad/s).
+Segment = tuple[float, float, float]
+#: A block of a script: (T (n, 4, 4), twist (n, 6), active (n,) 1.0 or 0.0).
+Block = tuple[FloatArray, FloatArray, FloatArray]
 
 
 @njit
@@ -60,17 +69,17 @@ class SegmentScript:
     the peak rate is close to amp * omega).  After the last segment the hand rests at home.
     Both calls evaluate the compiled :func:`segment_motion`."""
 
-    def __init__(self, home: np.ndarray, segments, seg_time: float):
+    def __init__(self, home: ArrayLike, segments: Iterable[Segment], seg_time: float) -> None:
         self.home = np.ascontiguousarray(home, dtype=float)
         self.segments = list(segments)
         self.seg_time = float(seg_time)
         self._segs = np.array(self.segments, dtype=float).reshape(-1, 3)
 
-    def __call__(self, t):
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
         T, twist, _ = self.batch(np.array([float(t)]))
         return T[0], twist[0]
 
-    def batch(self, ts: np.ndarray):
+    def batch(self, ts: ArrayLike) -> Block:
         ts = np.ascontiguousarray(ts, dtype=float)
         n = len(ts)
         T, twist = np.empty((n, 4, 4)), np.empty((n, 6))
@@ -78,11 +87,11 @@ class SegmentScript:
         return T, twist, np.ones(n)
 
 
-def segment_script(home: np.ndarray, segments, seg_time: float) -> SegmentScript:
+def segment_script(home: ArrayLike, segments: Iterable[Segment], seg_time: float) -> SegmentScript:
     return SegmentScript(home, segments, seg_time)
 
 
-def free_motion_script(p: dict, home=None) -> SegmentScript:
+def free_motion_script(p: dict[str, ParamValue], home: ArrayLike | None = None) -> SegmentScript:
     home = HapticMaster().home_pose if home is None else home
     rot = math.radians(p["amp_rot_deg"])
     rate = math.radians(p["peak_rate_deg"])
@@ -98,25 +107,25 @@ def free_motion_script(p: dict, home=None) -> SegmentScript:
 class HoldThenRelease:
     """The hand holds the stylus at ``T_hold`` until ``release_at``, then lets go."""
 
-    def __init__(self, T_hold: np.ndarray, release_at: float):
+    def __init__(self, T_hold: ArrayLike, release_at: float) -> None:
         self.T = np.asarray(T_hold, float)
         self.release_at = float(release_at)
 
-    def __call__(self, t):
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray] | None:
         return (self.T, np.zeros(6)) if t < self.release_at else None
 
-    def batch(self, ts):
+    def batch(self, ts: ArrayLike) -> Block:
         ts = np.asarray(ts, float)
         n = len(ts)
         return (np.broadcast_to(self.T, (n, 4, 4)).copy(), np.zeros((n, 6)),
                 (ts < self.release_at).astype(float))
 
 
-def hold_then_release(T_hold: np.ndarray, release_at: float) -> HoldThenRelease:
+def hold_then_release(T_hold: ArrayLike, release_at: float) -> HoldThenRelease:
     return HoldThenRelease(T_hold, release_at)
 
 
-def hold_still(T: np.ndarray) -> HoldThenRelease:
+def hold_still(T: ArrayLike) -> HoldThenRelease:
     """The hand holds the stylus at ``T``."""
     return HoldThenRelease(T, math.inf)
 
@@ -137,11 +146,11 @@ class DownAndPress:
     """Move the stylus straight down by ``depth`` (m, along -j of {B}) with a smooth
     (cosine) profile over ``approach`` s, hold for ``hold`` s, then come back up."""
 
-    def __init__(self, home: np.ndarray, depth: float, approach: float, hold: float):
+    def __init__(self, home: ArrayLike, depth: float, approach: float, hold: float) -> None:
         self.home = np.asarray(home, float)
         self.depth, self.approach, self.hold = float(depth), float(approach), float(hold)
 
-    def _profile(self, t):
+    def _profile(self, t: float) -> tuple[float, float]:
         a, h = self.approach, self.hold
         if t < a:
             return (0.5 * (1 - math.cos(math.pi * t / a)),
@@ -154,7 +163,7 @@ class DownAndPress:
                     -0.5 * math.pi / a * math.sin(math.pi * u / a))
         return 0.0, 0.0
 
-    def __call__(self, t):
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
         T = self.home.copy()
         twist = np.zeros(6)
         s, ds = self._profile(t)
@@ -162,7 +171,7 @@ class DownAndPress:
         twist[1] = -self.depth * ds
         return T, twist
 
-    def batch(self, ts):
+    def batch(self, ts: ArrayLike) -> Block:
         # the profile is piecewise; a block spans at most one switch, so floats are cheap
         n = len(ts)
         T = np.broadcast_to(self.home, (n, 4, 4)).copy()
@@ -174,5 +183,5 @@ class DownAndPress:
         return T, twist, np.ones(n)
 
 
-def down_and_press(home: np.ndarray, depth: float, approach: float, hold: float):
+def down_and_press(home: ArrayLike, depth: float, approach: float, hold: float) -> DownAndPress:
     return DownAndPress(home, depth, approach, hold)

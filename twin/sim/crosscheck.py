@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS, CrsA465, HapticMaster, exp_so3, log_so3
+from twin.kinematics._types import FloatArray
 
 from .fixtures import hold_motors, lock_here, master_with_held_motors, master_with_locked_stylus
 from .master import MasterSim, loop_holding_torques
@@ -17,7 +18,7 @@ from .models import MODELS_DIR, element_id, load_model, model_path
 from .slave import SlaveSim
 
 
-def master_forward(n=200, seed=0) -> dict:
+def master_forward(n: int = 200, seed: int = 0) -> dict[str, float]:
     """Passive joints opened by 1 mrad, loops re-closed by the solver with the motors held:
     simulated stylus vs ``HapticMaster.forward`` of the simulated motor angles."""
     rng = np.random.default_rng(seed)
@@ -41,7 +42,7 @@ def master_forward(n=200, seed=0) -> dict:
     return dict(position=pos, rotation=rot, violation=viol, samples=n)
 
 
-def master_jacobian(n=50, seed=1) -> float:
+def master_jacobian(n: int = 50, seed: int = 1) -> float:
     """Worst |simulated twist - commanded twist| for motor rates J @ twist (unit twists)."""
     rng = np.random.default_rng(seed)
     dev = HapticMaster()
@@ -57,14 +58,14 @@ def master_jacobian(n=50, seed=1) -> float:
     return worst
 
 
-def statics_poses() -> list[np.ndarray]:
+def statics_poses() -> list[FloatArray]:
     """Signs of home (zeros) and of the eight corners of the dexterous box."""
     import itertools
 
     return [np.zeros(3)] + [np.array(c, float) for c in itertools.product((-1, 1), repeat=3)]
 
 
-def master_statics(steps=300) -> float:
+def master_statics(steps: int = 300) -> float:
     """Worst relative error of the wrench felt by a welded stylus for joint_torques(q, w),
     unit forces and moments, at home and at the eight corners of the dexterous box, each
     tilted (10, -15, 20 deg about x, y, z, signed like the corner)."""
@@ -94,7 +95,7 @@ def master_statics(steps=300) -> float:
     return worst
 
 
-def master_closure(rest_steps=2000, seconds=4.0) -> dict:
+def master_closure(rest_steps: int = 2000, seconds: float = 4.0) -> dict[str, float]:
     """Loop-closure violation at rest (holding torques, gravity) and on a PD-driven 6-DOF
     path at 0.1 m/s and 60 deg/s peaks."""
     dev = HapticMaster()
@@ -129,13 +130,13 @@ def master_closure(rest_steps=2000, seconds=4.0) -> dict:
     return dict(rest=rest, motion=motion)
 
 
-def slave_poses(n, rng) -> np.ndarray:
+def slave_poses(n: int, rng: np.random.Generator) -> FloatArray:
     arm = CrsA465()
     lo, hi = arm.joint_limits.T
     return lo + (hi - lo) * rng.uniform(0.0, 1.0, (n, 6))
 
 
-def slave_forward(n=200, seed=2) -> dict:
+def slave_forward(n: int = 200, seed: int = 2) -> dict[str, float]:
     """Simulated tool site vs ``CrsA465.forward``, and ``mj_jacSite`` vs ``jacobian``."""
     rng = np.random.default_rng(seed)
     arm = CrsA465()
@@ -151,7 +152,8 @@ def slave_forward(n=200, seed=2) -> dict:
     return dict(position=pos, rotation=rot, jacobian=jac, samples=n)
 
 
-def ft_sensor(force=(3.0, -4.0, 12.0), seconds=2.0) -> float:
+def ft_sensor(force: tuple[float, float, float] = (3.0, -4.0, 12.0),
+              seconds: float = 2.0) -> float:
     """Relative error of the tared F/T reading of a force pushed on the tool point.
 
     The arm holds its home posture with gravity compensation plus a stiff, near-critically
@@ -171,7 +173,7 @@ def ft_sensor(force=(3.0, -4.0, 12.0), seconds=2.0) -> float:
     kd = 2.0 * np.sqrt(kp * MODEL_INERTIA)  # critical damping
     lo, hi = m.actuator_ctrlrange[sim.actuators].T
 
-    def settle(f_world):
+    def settle(f_world: FloatArray) -> FloatArray:
         for _ in range(round(seconds / m.opt.timestep)):
             mujoco.mj_forward(m, d)
             d.xfrc_applied[body, :3] = f_world  # xfrc acts at the CoM: add r x F for the site
@@ -196,7 +198,7 @@ def model_names() -> list[str]:
     return sorted(p.stem for p in MODELS_DIR.glob("*.xml"))
 
 
-def step_model(name: str, seconds=5.0, seed=3) -> int:
+def step_model(name: str, seconds: float = 5.0, seed: int = 3) -> int:
     """Compile model ``name`` and step it ``seconds`` from its home keyframe under
     deterministic pseudo-random actuation (a PD about home that saturates at 0.2 rad, plus
     seeded noise of 10 % of each range); returns its MuJoCo warning count (-1 if the state
@@ -218,6 +220,6 @@ def step_model(name: str, seconds=5.0, seed=3) -> int:
     return warnings if np.all(np.isfinite(d.qpos)) else -1
 
 
-def scenes_step(seconds=5.0, seed=3) -> dict:
+def scenes_step(seconds: float = 5.0, seed: int = 3) -> dict[str, int]:
     """:func:`step_model` of every model file: ``{name: warning count}``."""
     return {name: step_model(name, seconds, seed) for name in model_names()}

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import numpy as np
 
 from .models import model_path
 
 
-def master_with_locked_stylus(lock_solref=(0.002, 1.0)) -> mujoco.MjModel:
+def master_with_locked_stylus(lock_solref: Sequence[float] = (0.002, 1.0)) -> mujoco.MjModel:
     """The master with a jointless probe body at O6 (site ``probe``, axes of {6}) carrying
     force/torque sensors ``probe_force``/``probe_torque``, and a weld ``stylus_lock`` holding
     the probe to the world where it is at ``qpos0`` (home); move it with ``lock_here``.
@@ -37,7 +39,8 @@ def master_with_locked_stylus(lock_solref=(0.002, 1.0)) -> mujoco.MjModel:
     return spec.compile()
 
 
-def lock_here(model, data, body="probe", target="lock_target") -> None:
+def lock_here(model: mujoco.MjModel, data: mujoco.MjData, body: str = "probe",
+              target: str = "lock_target") -> None:
     """Move the lock's mocap target onto ``body`` as it is now (after mj_forward)."""
     b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
     t = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, target)
@@ -61,7 +64,7 @@ def master_with_held_motors() -> mujoco.MjModel:
     return spec.compile()
 
 
-def hold_motors(model, data, q) -> None:
+def hold_motors(model: mujoco.MjModel, data: mujoco.MjData, q: Sequence[float]) -> None:
     """Hold the seven motor joints at ``q``.  A one-joint equality enforces
     qpos - qpos0 = polycoef[0] (MuJoCo measures it from the reference configuration)."""
     from .master_model import ACTUATORS

@@ -34,6 +34,7 @@ import numpy as np
 
 from twin._jit import njit
 from twin.kinematics._master_kernels import fivebar_elbows, fivebar_forward, master_wrist_angles
+from twin.kinematics._types import ArrayLike, FloatArray
 
 from ._mjc import F_COMPOS, F_JAC, F_KINEMATICS, F_RNE, MJ, ccall
 from .master import MasterSim
@@ -143,7 +144,7 @@ class SlaveGravity:
         prefix: the arm's name prefix in ``model``.
     """
 
-    def __init__(self, model: mujoco.MjModel | None = None, prefix: str = ""):
+    def __init__(self, model: mujoco.MjModel | None = None, prefix: str = "") -> None:
         self.model = load_model(model_path("crs_a465")) if model is None else model
         self.data = mujoco.MjData(self.model)
         self.sim = SlaveSim(self.model, self.data, prefix)
@@ -152,7 +153,7 @@ class SlaveGravity:
                             self.data.qpos, np.ascontiguousarray(self.sim.qpos_adr),
                             np.ascontiguousarray(self.sim.dof_adr), np.zeros(self.model.nv))
 
-    def __call__(self, q: np.ndarray) -> np.ndarray:
+    def __call__(self, q: ArrayLike) -> FloatArray:
         tau = np.empty(6)
         slave_gravity(self.fn, self.kernel_data, np.ascontiguousarray(q, dtype=float), tau)
         return tau
@@ -169,7 +170,7 @@ class MasterGravity:
         prefix: the master's name prefix in ``model``.
     """
 
-    def __init__(self, model: mujoco.MjModel | None = None, prefix: str = ""):
+    def __init__(self, model: mujoco.MjModel | None = None, prefix: str = "") -> None:
         self.model = load_model(model_path("haptic6dof")) if model is None else model
         self.data = mujoco.MjData(self.model)
         self.sim = sim = MasterSim(self.model, self.data, prefix)
@@ -192,7 +193,7 @@ class MasterGravity:
             np.zeros((3 * len(eq), len(dofs))), np.zeros(6))
         self.geometry = sim.kin.kernel_geometry
 
-    def __call__(self, q: np.ndarray) -> np.ndarray:
+    def __call__(self, q: ArrayLike) -> FloatArray:
         tau = np.empty(7)
         master_gravity(self.fn, self.kernel_data, self.geometry,
                        np.ascontiguousarray(q, dtype=float), tau)

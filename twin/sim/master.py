@@ -8,11 +8,13 @@ returned in the master base frame {B} (site ``base``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
 from twin.kinematics import HapticMaster
+from twin.kinematics._types import ArrayLike, FloatArray, IntArray
 
 from .master_model import ACTUATORS, MOTOR_JOINTS
 from .models import element_id
@@ -21,8 +23,11 @@ PASSIVE_JOINTS = ("top_elbow2_joint", "top_elbow1_joint", "bottom_elbow2_joint",
                   "bottom_elbow1_joint", "wrist5_joint", "wrist6_joint")
 EQUALITIES = ("top_pin", "bottom_pin", "stylus_ball")
 
+#: Element ids (a list or an int array).
+Ids = Sequence[int] | IntArray
 
-def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
+
+def site_pose(data: mujoco.MjData, site: int) -> FloatArray:
     """World pose (4, 4) of a site."""
     T = np.eye(4)
     T[:3, :3] = data.site_xmat[site].reshape(3, 3)
@@ -30,7 +35,7 @@ def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
     return T
 
 
-def equality_violation(model, data, eq_ids) -> np.ndarray:
+def equality_violation(model: mujoco.MjModel, data: mujoco.MjData, eq_ids: Ids) -> FloatArray:
     """Norm of the residual of each equality constraint (m for a connect), from efc_pos."""
     n = 3 * len(eq_ids)
     # Fast path (the 1 kHz loop): MuJoCo puts equality rows first, in equality order, and a
@@ -47,7 +52,7 @@ def equality_violation(model, data, eq_ids) -> np.ndarray:
     return np.array([math.sqrt(float(np.sum(pos[rows & (ids == e)] ** 2))) for e in eq_ids])
 
 
-def constraint_jacobian(model, data, eq_ids) -> np.ndarray:
+def constraint_jacobian(model: mujoco.MjModel, data: mujoco.MjData, eq_ids: Ids) -> FloatArray:
     """Dense Jacobian (rows, nv) of the given equality constraints (after mj_forward)."""
     rows = np.where((data.efc_type[: data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
                     & np.isin(data.efc_id[: data.nefc], eq_ids))[0]
@@ -60,7 +65,8 @@ def constraint_jacobian(model, data, eq_ids) -> np.ndarray:
     return J[rows]
 
 
-def admissible_basis(model, data, eq_ids, tol=1e-9) -> np.ndarray:
+def admissible_basis(model: mujoco.MjModel, data: mujoco.MjData, eq_ids: Ids,
+                     tol: float = 1e-9) -> FloatArray:
     """Orthonormal basis (nv, k) of the joint velocities that keep the loops closed."""
     G = constraint_jacobian(model, data, eq_ids)
     _, s, vt = np.linalg.svd(G)
@@ -68,7 +74,8 @@ def admissible_basis(model, data, eq_ids, tol=1e-9) -> np.ndarray:
     return vt[rank:].T
 
 
-def loop_holding_torques(model, data, eq_ids=None, dofs=None) -> np.ndarray:
+def loop_holding_torques(model: mujoco.MjModel, data: mujoco.MjData, eq_ids: Ids | None = None,
+                         dofs: Ids | None = None) -> FloatArray:
     """Minimum-norm motor torques holding the closed-loop mechanism still against
     ``qfrc_bias`` (gravity at zero velocity): N^T S tau = N^T qfrc_bias, N spanning the
     admissible velocities.  Defaults: the master's three loops and its seven motor dofs."""
@@ -92,12 +99,13 @@ class MasterSim:
         kinematics: the analytic master whose geometry the model was built from.
     """
 
-    def __init__(self, model, data, prefix: str = "", kinematics: HapticMaster | None = None):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, prefix: str = "",
+                 kinematics: HapticMaster | None = None) -> None:
         self.model, self.data, self.prefix = model, data, prefix
         self.kin = HapticMaster() if kinematics is None else kinematics
         src = f"master model (prefix {prefix!r})"
 
-        def jid(name):
+        def jid(name: str) -> int:
             return element_id(model, "joint", prefix + name, src)
 
         self.motor_joints = np.array([jid(j) for j in MOTOR_JOINTS])
@@ -116,7 +124,7 @@ class MasterSim:
         self.body_stylus = element_id(model, "body", prefix + "stylus", src)
 
     # -- state --------------------------------------------------------------------------------
-    def passive_angles(self, q) -> np.ndarray:
+    def passive_angles(self, q: ArrayLike) -> FloatArray:
         """Passive joint angles closing all three loops for consistent motor angles ``q``:
         the distal links' relative angles (theta3 of (3.133) and its l4 twin) and the wrist's
         theta5, theta6."""
@@ -133,7 +141,7 @@ class MasterSim:
         out.extend(kin.wrist_angles(q)[1:])
         return np.array(out)
 
-    def set_motor_angles(self, q) -> None:
+    def set_motor_angles(self, q: ArrayLike) -> None:
         """Put the master at motor angles ``q`` (A1..A7, rad) with the loops closed and at
         rest, then run ``mj_forward``."""
         d = self.data
@@ -143,13 +151,13 @@ class MasterSim:
         d.qvel[:] = 0.0
         mujoco.mj_forward(self.model, d)
 
-    def motor_angles(self) -> np.ndarray:
+    def motor_angles(self) -> FloatArray:
         return self.data.qpos[self.motor_qpos].copy()
 
-    def T_world_base(self) -> np.ndarray:
+    def T_world_base(self) -> FloatArray:
         return site_pose(self.data, self.site_base)
 
-    def stylus_pose(self) -> np.ndarray:
+    def stylus_pose(self) -> FloatArray:
         """``T_B_6``: the simulated stylus frame {6} (site ``stylus``) in {B}."""
         Tb = self.T_world_base()
         Ts = site_pose(self.data, self.site_stylus)
@@ -159,7 +167,7 @@ class MasterSim:
         T[:3, 3] = Rb.T @ (Ts[:3, 3] - Tb[:3, 3])
         return T
 
-    def closure_violation(self) -> np.ndarray:
+    def closure_violation(self) -> FloatArray:
         """Residual (m) of the top pin, bottom pin and stylus ball joint."""
         d = self.data
         # Fast path: the nine connect rows first, in equality order (MuJoCo's layout when the
@@ -170,7 +178,7 @@ class MasterSim:
                              for i in (0, 3, 6)])
         return equality_violation(self.model, d, self.eq_ids)
 
-    def stylus_twist(self, qdot_motors) -> np.ndarray:
+    def stylus_twist(self, qdot_motors: ArrayLike) -> FloatArray:
         """[v; w] of O6 in {B} produced by motor rates ``qdot_motors`` with the loops
         closed: the passive rates are the admissible velocity nearest in the motor
         components (exact when the motor rates are admissible, as for J @ twist)."""

@@ -97,7 +97,7 @@ def _tube(frm, to, extra_clevis=2):
 class _Pose:
     """Analytic quantities of the home pose that the XML is written in."""
 
-    def __init__(self, dev: HapticMaster):
+    def __init__(self, dev: HapticMaster) -> None:
         q = dev.home
         fb = dev.fivebar
         self.q = q
@@ -161,7 +161,8 @@ def _fivebar_xml(name, fb, dev, wrist_xml, cw_mass):
     return w
 
 
-def build_master_xml(dev: HapticMaster | None = None, cw_mass=(0.0, 0.0)) -> str:
+def build_master_xml(dev: HapticMaster | None = None,
+                     cw_mass: tuple[float, float] = (0.0, 0.0)) -> str:
     """MJCF text of the prototype master (configuration 3) in its home pose."""
     dev = HapticMaster() if dev is None else dev
     if dev.config != 3:

@@ -30,8 +30,10 @@ import mujoco
 import numpy as np
 
 from twin._jit import njit
+from twin.kinematics._types import FloatArray, IntArray
 
 from ._mjc import F_MAT2QUAT, F_OBJECT_VELOCITY, F_QUAT2VEL, MJ, ccall
+from .master import MasterSim
 
 _MJOBJ_SITE = 6  # mujoco.mjtObj.mjOBJ_SITE
 
@@ -44,7 +46,7 @@ class Grip:
     rot_damping: float = 0.02  # N m s/rad
     hand_mass: float = 0.3  # kg
 
-    def validate(self):
+    def validate(self) -> None:
         for name in ("stiffness", "damping", "rot_stiffness", "rot_damping", "hand_mass"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -53,7 +55,7 @@ class Grip:
 
 #: A script: t (s) -> (T_B_hand (4, 4) in the master base frame, twist [v; w] in {B}), or
 #: None when the hand is off the stylus.
-Script = Callable[[float], "tuple[np.ndarray, np.ndarray] | None"]
+Script = Callable[[float], tuple[FloatArray, FloatArray] | None]
 
 
 @njit
@@ -108,7 +110,8 @@ def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, x
 class Operator:
     """Applies the grip wrench of a scripted hand to the master's stylus."""
 
-    def __init__(self, model, data, master, script: Script, grip: Grip | None = None):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, master: MasterSim,
+                 script: Script, grip: Grip | None = None) -> None:
         self.model, self.data, self.master = model, data, master
         self.grip = Grip() if grip is None else grip
         self.grip.validate()
@@ -120,12 +123,12 @@ class Operator:
         self.fn = np.array(MJ.table(), dtype=np.uint64)
         self.wrench_B = np.zeros(6)  # the last grip wrench on the stylus, in {B} (N, N m)
 
-    def kernel_params(self) -> np.ndarray:
+    def kernel_params(self) -> FloatArray:
         g = self.grip
         return np.concatenate([[g.stiffness, g.damping, g.rot_stiffness, g.rot_damping,
                                 g.hand_mass], np.asarray(self.model.opt.gravity, float)])
 
-    def kernel_ints(self) -> np.ndarray:
+    def kernel_ints(self) -> IntArray:
         """The index array of the kernel (the loop's layout, see the module docstring)."""
         ms = self.master
         return np.array([self.body, self.hand_body, ms.site_base, ms.site_stylus, -1, -1, -1,

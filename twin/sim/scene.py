@@ -14,6 +14,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from twin.kinematics._types import ArrayLike, FloatArray
+
 from .master import MasterSim
 from .models import MODELS_DIR, ModelError, model_path
 from .slave import SlaveSim
@@ -40,7 +42,7 @@ class TableSpec:
     half_size: tuple[float, float] = (0.25, 0.35)
     thickness: float = 0.03
 
-    def validate(self):
+    def validate(self) -> None:
         if not (0.05 <= self.height <= 0.9):
             raise ValueError(f"table height: {self.height} m is outside 0.05..0.9 m")
         if not (0.1 <= self.x <= 0.8):
@@ -49,7 +51,7 @@ class TableSpec:
             raise ValueError("table half_size and thickness: must be positive")
 
 
-def _look_at(pos, target):
+def _look_at(pos: ArrayLike, target: ArrayLike) -> FloatArray:
     """Camera quaternion (w, x, y, z): MuJoCo cameras look along -z with y up."""
     pos, target = np.asarray(pos, float), np.asarray(target, float)
     back = pos - target
@@ -63,7 +65,7 @@ def _look_at(pos, target):
     return q
 
 
-def _set_options(spec: mujoco.MjSpec):
+def _set_options(spec: mujoco.MjSpec) -> None:
     # The robot files' options (attach keeps the parent's): 1 ms, implicitfast, Newton.
     spec.option.timestep = 0.001
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

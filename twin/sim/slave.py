@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from twin.kinematics import CrsA465
+from twin.kinematics._types import ArrayLike, FloatArray
 
 from .master import site_pose
 from .models import element_id
@@ -26,7 +27,8 @@ class SlaveSim:
         prefix: name prefix of the arm's elements in a composed scene ("" alone).
     """
 
-    def __init__(self, model, data, prefix: str = "", kinematics: CrsA465 | None = None):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, prefix: str = "",
+                 kinematics: CrsA465 | None = None) -> None:
         self.model, self.data, self.prefix = model, data, prefix
         self.kin = CrsA465() if kinematics is None else kinematics
         src = f"slave model (prefix {prefix!r})"
@@ -43,19 +45,19 @@ class SlaveSim:
         self.ft_force_adr = slice(model.sensor_adr[f], model.sensor_adr[f] + 3)
         self.ft_torque_adr = slice(model.sensor_adr[t], model.sensor_adr[t] + 3)
 
-    def set_joint_angles(self, q) -> None:
+    def set_joint_angles(self, q: ArrayLike) -> None:
         """Joints at ``q`` (Table 5.1 angles, rad), at rest; runs ``mj_forward``."""
         self.data.qpos[self.qpos_adr] = q
         self.data.qvel[self.dof_adr] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
-    def joint_angles(self) -> np.ndarray:
+    def joint_angles(self) -> FloatArray:
         return self.data.qpos[self.qpos_adr].copy()
 
-    def T_world_base(self) -> np.ndarray:
+    def T_world_base(self) -> FloatArray:
         return site_pose(self.data, self.site_base)
 
-    def _in_base(self, T_world):
+    def _in_base(self, T_world: FloatArray) -> FloatArray:
         Tb = self.T_world_base()
         R = Tb[:3, :3]
         T = np.eye(4)
@@ -63,17 +65,17 @@ class SlaveSim:
         T[:3, 3] = R.T @ (T_world[:3, 3] - Tb[:3, 3])
         return T
 
-    def tool_pose(self) -> np.ndarray:
+    def tool_pose(self) -> FloatArray:
         """``T_0_6``: the simulated tool point (site ``tool``) in the DH base frame {0}."""
         return self._in_base(site_pose(self.data, self.site_tool))
 
-    def ft_reading(self) -> np.ndarray:
+    def ft_reading(self) -> FloatArray:
         """Raw [force; torque] of the wrist sensor in its site frame (N, N m): what the arm
         exerts on the sensor's child subtree (tool weight and inertia included)."""
         d = self.data
         return np.concatenate([d.sensordata[self.ft_force_adr], d.sensordata[self.ft_torque_adr]])
 
-    def tool_jacobian(self) -> np.ndarray:
+    def tool_jacobian(self) -> FloatArray:
         """[jacp; jacr] (6, 6) of the tool site over the six joints, in {0}."""
         m, d = self.model, self.data
         jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))

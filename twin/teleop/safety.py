@@ -13,6 +13,7 @@ Kernel: ``watchdog_check(state, rearm_ticks, produced, finite) -> (ok, event, go
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from twin._jit import njit
 
@@ -47,7 +48,7 @@ class Watchdog:
         kernel_state: [tripped, trips, good] shared with the compiled loop.
     """
 
-    def __init__(self, rearm_ticks: int = 100):
+    def __init__(self, rearm_ticks: int = 100) -> None:
         self.rearm_ticks = int(rearm_ticks)
         self.kernel_state = np.zeros(3)
         self.events: list[tuple[str, str]] = []
@@ -60,7 +61,7 @@ class Watchdog:
     def trips(self) -> int:
         return int(self.kernel_state[1])
 
-    def check(self, produced: bool, *arrays) -> bool:
+    def check(self, produced: bool, *arrays: ArrayLike | None) -> bool:
         """True if this tick's outputs may be used.  ``produced`` is False for a missed
         tick; ``arrays`` are the readings and commands of the tick."""
         finite = all(bool(np.all(np.isfinite(a))) for a in arrays if a is not None)
@@ -72,7 +73,7 @@ class Watchdog:
             self.events.append(rearm_event(int(good)))
         return bool(ok)
 
-    def pop_events(self) -> list:
+    def pop_events(self) -> list[tuple[str, str]]:
         ev, self.events = self.events, []
         return ev
 
