@@ -61,13 +61,17 @@ def _images(run, m: dict, arrays: dict) -> list[tuple[str, bytes]]:
     return out
 
 
-def build_report(mcap_path, out_dir) -> dict:
-    """Write ``out_dir/report.html`` and ``out_dir/metrics.json``; return the metrics."""
+def build_report(mcap_path, out_dir, run=None) -> dict:
+    """Write ``out_dir/report.html`` and ``out_dir/metrics.json``; return the metrics.
+    ``run``: the log already read (``read_run(mcap_path)``), else it is read here.  A
+    truncated log is reported on what it holds (``truncated`` and ``notice`` in the
+    metrics say so)."""
     from twin.log import read_run
 
     from . import html, metrics
 
-    run = read_run(mcap_path)
+    if run is None:
+        run = read_run(mcap_path)
     m, arrays = metrics.compute(run)
     m["source"] = str(mcap_path)
     out = Path(out_dir)

@@ -18,12 +18,25 @@ def add_parser(subparsers):
     return r
 
 
-def _err(msg: str) -> int:
+#: The topics the report reads (all of them optional: a metric or plot without its topics is
+#: left out, and one line names them), per scenario beyond the common ones.
+TOPICS = ("/slave/pose_cmd", "/slave/pose", "/slave/pose_ref", "/slave/joint_state",
+          "/closure")
+SCENARIO_TOPICS = {"force-feedback": ("/master/motors", "/master/wrench_cmd"),
+                   "contact": ("/slave/wrench", "/master/wrench_cmd", "/master/joint_state",
+                               "/master/motors")}
+
+
+def _err(msg: str, code: int = 2) -> int:
     print(f"twin report: {msg}", file=sys.stderr)
-    return 2
+    return code
 
 
 def run(args) -> int:
+    """``twin report``; exit code 0, 2 bad input (a missing or non-MCAP file, a log of
+    another format or without its scenario record, an unwritable --out), 1 a log that
+    cannot be read (damaged, cut before its first block).  A truncated log is reported on
+    what it holds, with one line on stderr saying so."""
     path = Path(args.run)
     try:
         with path.open("rb") as f:
@@ -36,17 +49,39 @@ def run(args) -> int:
     reason = writable_dir(out)
     if reason is not None:
         return _err(f"--out: cannot write into {args.out!r} ({reason})")
+    from twin.log import LogFormatError
+    from twin.log.reader import LogError, read_run
+
     from . import build_report
 
     try:
-        from twin.log import read_run
-
-        run_ = read_run(path, topics=[])
-    except Exception as exc:  # noqa: BLE001 - any unreadable file is bad input
-        return _err(f"RUN: cannot read {args.run!r} as a run log ({exc})")
-    if "scenario" not in run_.metadata:
-        return _err(f"RUN: {args.run!r} has no 'scenario' metadata (not a twin run log)")
-    m = build_report(path, out)
+        run_ = read_run(path)
+        run_.rows()  # decoded here: a block that does not decode is a damaged log
+    except LogFormatError as exc:
+        return _err(f"RUN: {exc}")
+    except LogError as exc:  # damaged, or cut before its tick channel
+        return _err(f"RUN: {exc}", 1)
+    except OSError as exc:
+        return _err(f"RUN: cannot read {args.run!r} ({exc.strerror or exc})")
+    try:
+        run_.require(metadata=["scenario"], command="twin report")
+    except LogError as exc:
+        return _err(f"RUN: {exc}")
+    note = run_.notice()
+    if not len(run_.rows()):
+        return _err(f"RUN: {args.run}: {note or 'no tick rows'}: nothing to report on", 1)
+    if note is not None:
+        print(f"twin report: {note}", file=sys.stderr)
+    scen = run_.metadata["scenario"].get("scenario")
+    wanted = TOPICS + SCENARIO_TOPICS.get(scen, ())
+    missing = [t for t in dict.fromkeys(wanted) if t not in run_.topics]
+    if missing:
+        print(f"twin report: the log has no {', '.join(missing)}: the metrics and plots of "
+              f"{'it' if len(missing) == 1 else 'them'} are left out", file=sys.stderr)
+    try:
+        m = build_report(path, out, run=run_)
+    except OSError as exc:
+        return _err(f"--out: cannot write into {args.out!r} ({exc.strerror or exc})", 1)
     tr = m.get("tracking") or {}
     line = f"{m['scenario']}: status {m['status']}"
     if tr:

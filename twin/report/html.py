@@ -28,6 +28,8 @@ def _summary_rows(m: dict):
     yield "scenario", m["scenario"]
     yield "seed", m["seed"]
     yield "status", m["status"]
+    if m.get("notice"):
+        yield "log", m["notice"]
     yield "duration (s)", m["t_end_s"]
     yield "loop-closure violation max (m)", m["closure_violation_max_m"]
     yield "events by level", m["events"]["by_level"]

@@ -240,6 +240,9 @@ def common(run) -> dict:
         "parameters": meta.get("parameters", {}),
         "status": end.get("status", run.status),
         "complete": bool(run.complete),
+        # a truncated log (killed writer, cut file): the metrics are those of what is there
+        "truncated": bool(getattr(run, "truncated", False)),
+        "notice": getattr(run, "notice", lambda: None)(),
         "t_start_s": _f(run.t_start) if run.t_start is not None else None,
         "t_end_s": _f(run.t_end) if run.t_end is not None else None,
         "closure_violation_max_m": _f(np.nanmax(clo["violation_max"])) if clo else None,
