@@ -9,7 +9,9 @@ argparse, so bad input gives one line naming the argument and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+import warnings
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -47,8 +49,39 @@ def _number(name, text, cast):
         raise RenderError(name, f"must be {kind}, got {text!r}") from None
 
 
+@contextlib.contextmanager
+def _notices():
+    """A truncated log's warning becomes one line ``twin render: ...: truncated``, printed
+    as it is raised (before the frames); other warnings are shown as usual."""
+    from twin.log.reader import LogTruncatedWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", LogTruncatedWarning)
+        show = warnings.showwarning
+
+        def showwarning(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, LogTruncatedWarning):
+                print(f"twin render: {message}", file=sys.stderr, flush=True)
+            else:
+                show(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = showwarning
+        yield
+
+
+def _unreadable(cause) -> bool:
+    """A log that cannot be read (damaged, cut before its first block): exit code 1; a log
+    of another format stays bad input (2)."""
+    from twin.log import LogFormatError
+    from twin.log.reader import LogError
+
+    return isinstance(cause, LogError) and not isinstance(cause, LogFormatError)
+
+
 def run(args) -> int:
-    """Run ``twin render`` for parsed ``args``; returns the exit code (2: bad input)."""
+    """Run ``twin render`` for parsed ``args``; returns the exit code (2: bad input, 1: a log
+    that cannot be read).  A truncated log is rendered up to where it ends, with one line on
+    stderr saying so (``log ends at t = 0.09 s of 30 s: truncated``)."""
     from . import RenderError, render_run
 
     def progress(done, total):
@@ -61,13 +94,14 @@ def run(args) -> int:
         width = _number("--width", args.width, int)
         height = _number("--height", args.height, int)
         keyframes = _number("--keyframes", args.keyframes, int)
-        info = render_run(args.run_log, args.out, camera=args.camera, fps=fps, width=width,
-                          height=height, keyframes=keyframes,
-                          shadows=not args.no_shadows,
-                          progress=None if args.quiet else progress)
+        with _notices():
+            info = render_run(args.run_log, args.out, camera=args.camera, fps=fps,
+                              width=width, height=height, keyframes=keyframes,
+                              shadows=not args.no_shadows,
+                              progress=None if args.quiet else progress)
     except RenderError as exc:
         print(f"twin render: {exc}", file=sys.stderr)
-        return 2
+        return 1 if _unreadable(exc.__cause__) else 2
     except OSError as exc:
         print(f"twin render: --out: cannot write {args.out!r} ({exc})", file=sys.stderr)
         return 2

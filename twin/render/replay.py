@@ -5,11 +5,14 @@ table height from ``metadata["scenario"]["parameters"]``) and, for a time ``t``,
 logged state into ``mjData``: the master's motor angles (``/master/joint_state``, loops
 closed analytically by ``MasterSim.set_motor_angles``) and the slave's joint angles
 (``/slave/joint_state``), then ``mj_forward``.  ``mj_step`` is never called, so what is
-drawn is what was logged, sample for sample (the latest sample at or before ``t``).
+drawn is what was logged, sample for sample (the latest sample at or before ``t``).  A
+truncated log (a killed run) is replayed up to where it ends, with a
+``twin.log.reader.LogTruncatedWarning`` saying so; a damaged one raises ``LogError``.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,18 +51,26 @@ class Replay:
     """
 
     def __init__(self, mcap_path):
-        from twin.log import read_run
+        from twin.log.reader import LogError, LogTruncatedWarning, read_run
         from twin.sim.scene import Scene, TableSpec
 
         self.path = Path(mcap_path)
-        run = read_run(self.path)
+        run = read_run(self.path)  # LogError: damaged, or cut before its tick channel
+        run.rows()  # LogError: a block that does not decode
         self.run = run
-        for topic in (MASTER_JOINTS, SLAVE_JOINTS):
-            if topic not in run.topics:
-                raise ReplayError(f"{self.path}: the log has no {topic} topic")
+        missing = [t for t in (MASTER_JOINTS, SLAVE_JOINTS) if t not in run.topics]
+        if missing:
+            raise ReplayError(f"{self.path}: the log has no {' and no '.join(missing)} "
+                              f"topic (the replay needs both joint states)")
+        #: one line when the log is truncated (also a LogTruncatedWarning), else None
+        self.notice = run.notice()
         ms, ss = run.series(MASTER_JOINTS), run.series(SLAVE_JOINTS)
         if len(ms["t"]) == 0 or len(ss["t"]) == 0:
+            if self.notice is not None:
+                raise LogError(f"{self.path}: {self.notice}: nothing to replay")
             raise ReplayError(f"{self.path}: the joint-state topics have no messages")
+        if self.notice is not None:
+            warnings.warn(f"{self.path}: {self.notice}", LogTruncatedWarning, stacklevel=2)
         self._tm, self._qm = ms["t"], np.asarray(ms["position"], float)
         self._ts, self._qs = ss["t"], np.asarray(ss["position"], float)
         self._fm = self._force_series(MASTER_FORCE)
