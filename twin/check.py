@@ -185,10 +185,12 @@ def main(seed: int = 0, json_path: str | None = None, models: bool = True) -> in
     print(f"{len(checks) - len(bad)} passed, {len(bad)} failed")
     if json_path is not None:
         import json
-        from pathlib import Path
+
+        from ._outputs import write_text_atomic
 
         rows = [dict(name=c.name, value=c.value, limit=c.limit, unit=c.unit,
                      lower_is_better=c.lower_is_better, ok=c.ok) for c in checks]
-        Path(json_path).write_text(json.dumps(dict(seed=seed, checks=rows,
-                                                   failed=len(bad)), indent=2) + "\n")
+        # Atomic: a full disk or an interruption leaves no 0-byte or half-written file.
+        write_text_atomic(json_path, json.dumps(dict(seed=seed, checks=rows,
+                                                     failed=len(bad)), indent=2) + "\n")
     return 1 if bad else 0

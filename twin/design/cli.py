@@ -24,6 +24,16 @@ COMMANDS = ("optimize", "ellipses", "workspace", "datasheet")
 class UsageError(Exception):
     """Bad command-line input: reported as one line, exit code 2."""
 
+    exit_code = 2
+
+
+def _budget(argument: str, what: str, memory: float, seconds: float) -> None:
+    """Refuse a size argument whose estimated memory (bytes) or time (s) exceeds the limits
+    of ``twin.cli.limits`` (one line with the estimate and the limit, exit code 2)."""
+    from twin.cli import check_budget
+
+    check_budget(argument, what, memory, seconds, exc=UsageError)
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``design`` command (and its sub-commands) to ``twin``'s sub-parsers."""
@@ -102,23 +112,18 @@ def _choice(name: str, value, allowed):
 
 
 def _check_outputs(args):
-    """Fail before computing if --json or --out cannot be written."""
-    if args.json:
-        path = Path(args.json)
-        parent = path.parent if str(path.parent) else Path(".")
-        if path.is_dir():
-            raise UsageError(f"argument --json: {args.json!r} is a directory")
-        if not parent.is_dir() or not os.access(parent, os.W_OK) or (
-                path.exists() and not os.access(path, os.W_OK)):
-            raise UsageError(f"argument --json: cannot write {args.json!r}")
-    if args.out:
-        out = Path(args.out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            raise UsageError(f"argument --out: cannot create directory {args.out!r}") from None
-        if not out.is_dir() or not os.access(out, os.W_OK):
-            raise UsageError(f"argument --out: cannot write into {args.out!r}")
+    """Fail before computing if --json or --out cannot be written (an empty path, a
+    directory for --json, a file for --out, a read-only or /proc location, ...)."""
+    from twin._outputs import output_file_problem, writable_dir
+
+    if args.json is not None:
+        reason = output_file_problem(args.json)
+        if reason is not None:
+            raise UsageError(f"argument --json: cannot write {args.json!r} ({reason})")
+    if args.out is not None:
+        reason = writable_dir(args.out)
+        if reason is not None:
+            raise UsageError(f"argument --out: cannot write into {args.out!r} ({reason})")
 
 
 def _clean(obj):
@@ -139,14 +144,42 @@ def _clean(obj):
 
 
 def _emit(args, report, plot):
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(_clean(report), fh, indent=1)
-            fh.write("\n")
+    from twin._outputs import remove_broken, write_text_atomic
+
+    if args.json is not None:
+        # Atomic: a full disk leaves the previous file or none, never a 0-byte one.
+        write_text_atomic(args.json, json.dumps(_clean(report), indent=1) + "\n")
         print(f"wrote {args.json}")
-    if args.out:
-        for p in plot(report, args.out):
-            print(f"wrote {p}")
+    if args.out is not None:
+        before = {p: p.stat().st_mtime_ns for p in Path(args.out).glob("*.png")}
+        try:
+            for p in plot(report, args.out):
+                print(f"wrote {p}")
+        except BaseException:
+            for p in Path(args.out).glob("*.png"):  # the figure being written when it failed
+                if before.get(p) != _mtime(p):
+                    _remove_unreadable_png(p, remove_broken)
+            raise
+
+
+def _mtime(p: Path):
+    try:
+        return p.stat().st_mtime_ns
+    except OSError:
+        return None
+
+
+def _remove_unreadable_png(p: Path, remove_broken) -> None:
+    if remove_broken(p):
+        return
+    try:
+        with p.open("rb") as fh:
+            fh.seek(-12, os.SEEK_END)
+            complete = fh.read(12).endswith(b"IEND\xaeB`\x82")
+        if not complete:
+            p.unlink()
+    except OSError:
+        pass
 
 
 # -- sub-commands ---------------------------------------------------------------------------
@@ -167,9 +200,15 @@ def _optimize(args):
     wstep = _number("--workspace-step", args.workspace_step, positive=True)
     if wstep < 0.0005:
         raise UsageError("argument --workspace-step: use >= 0.0005 m")
-    _check_outputs(args)
     grid = table_3_1_grid(step, scale)
     W = table31.workspace(wname, wstep)
+    # Measured: ~0.5 us and ~25 B per singular-value evaluation (design x point of W) of
+    # the exhaustive search; the culling alone evaluates >= 10x fewer.
+    evals = grid.size * len(W) / (10.0 if args.no_verify else 1.0)
+    _budget("--resolution" if args.resolution is not None else "--workspace-step",
+            f"{grid.size:,} designs x {len(W):,} points of W", 2e8 + 40.0 * grid.size
+            + 25.0 * evals, 5.0 + 0.6e-6 * evals)
+    _check_outputs(args)
     rep = table31.run(grid, W, include_waist=args.include_waist, bound=bound,
                       verify=not args.no_verify)
     rep["preset"], rep["workspace_name"] = preset, wname
@@ -210,6 +249,10 @@ def _ellipses(args):
     y = _number("--y", args.y, positive=True)
     x_max = _number("--x-max", args.x_max, positive=True)
     n = _number("--points", args.points, integer=True, lo=3)
+    # Measured at 10^6 points: 0.36 GB and 3 s, 16 s with --json and --out.
+    writes = args.json is not None or args.out is not None
+    _budget("--points", f"{n:,} points", 6e7 + 400.0 * n,
+            1.0 + (16e-6 if writes else 3e-6) * n)
     _check_outputs(args)
     try:
         rep = ellipses.report(reading, lengths, y=y, x_max=x_max, n=n)
@@ -262,6 +305,10 @@ def _datasheet(args):
 
     n = _number("--points", args.points, integer=True, lo=2)
     tilt = _number("--tilt", args.tilt, lo=0.0, hi=90.0)
+    poses = 5 * n ** 3  # the dexterous box: n per axis, five orientations
+    # Measured up to 320,000 poses: 1.5 kB and 90 us per pose over a 0.23 GB, 12 s base.
+    _budget("--points", f"{n} per axis ({poses:,} poses)", 2.3e8 + 1600.0 * poses,
+            12.0 + 90e-6 * poses)
     _check_outputs(args)
     try:
         rep = datasheet.report(n=n, tilt_deg=tilt)
@@ -272,7 +319,8 @@ def _datasheet(args):
 
 
 def run(args) -> int:
-    """Execute ``twin design ...``; returns the exit code (0 ok, 2 bad input)."""
+    """Execute ``twin design ...``; returns the exit code (0 ok, 1 runtime failure such as a
+    full disk, 2 bad input)."""
     cmd = getattr(args, "design_command", None)
     prog = f"twin design {cmd}" if cmd else "twin design"
     if cmd is None:
@@ -286,7 +334,8 @@ def run(args) -> int:
     except UsageError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:  # e.g. the disk filled up while writing
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+    except OSError as exc:  # e.g. the disk filled up while writing: a runtime failure
+        where = f": {exc.filename!r}" if exc.filename else ""
+        print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
     return 0
