@@ -200,6 +200,8 @@ def _run(args, parser) -> int:
                                progress=False if args.quiet else None)
     except BaseException as exc:
         _tidy_failed_run(out, args.scenario, created, exc)
+        if isinstance(exc, OSError) and not exc.filename:
+            exc.filename = str(out)  # name the output folder (a write of a file object)
         raise
     print(f"{args.scenario}: {summary['simulated_time_s']:.2f} s simulated in "
           f"{summary['wall_time_s']:.1f} s ({summary['real_time_factor']:.2f}x real time); "
@@ -327,6 +329,8 @@ def classify(exc: BaseException) -> tuple[int, str]:
                 where += f" -> {e.filename2!r}"
             what = e.strerror or str(e)
             full = " (disk full)" if e.errno in (28, 122) else ""
+            if e is not exc and str(exc) and not where:  # e.g. the logger's "writing X failed"
+                return 1, _one_line(f"{exc}{full}")
             return 1, _one_line(f"{what}:{where}{full}" if where else f"{what}{full}")
         if isinstance(e, MemoryError):
             return 1, "out of memory"

@@ -155,10 +155,12 @@ def _emit(args, report, plot):
         try:
             for p in plot(report, args.out):
                 print(f"wrote {p}")
-        except BaseException:
+        except BaseException as exc:
             for p in Path(args.out).glob("*.png"):  # the figure being written when it failed
                 if before.get(p) != _mtime(p):
                     _remove_unreadable_png(p, remove_broken)
+            if isinstance(exc, OSError) and not exc.filename:
+                exc.filename = args.out
             raise
 
 
