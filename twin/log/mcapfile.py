@@ -407,11 +407,13 @@ def scan(path, want=None, on_metadata=None, on_messages=None) -> Scan:
 
 def _scan(buf, out: Scan, want, on_metadata, on_messages) -> None:
     pos, end = len(MAGIC), len(buf)
+    nxt = end
     # a file ending in the closing magic was finished: a record running past its end is damage
     finished = end >= 2 * len(MAGIC) + 9 + _FOOTER_LEN and bytes(buf[end - len(MAGIC):]) == MAGIC
     twin = False
     try:
         while True:
+            nxt = end
             if pos == end:
                 raise _Cut(f"EndOfFile: no DataEnd, summary or footer after the record "
                            f"ending at byte {pos} (the writer was killed or the file cut)")
@@ -470,11 +472,25 @@ def _scan(buf, out: Scan, want, on_metadata, on_messages) -> None:
         else:
             out.truncated = True
         out.error = out.corrupt or str(e)
-    except _Bad as e:
-        out.corrupt = out.error = str(e)
-    except (struct.error, UnicodeDecodeError, zstandard.ZstdError) as e:
-        out.corrupt = out.error = f"the record at byte {pos}: {type(e).__name__}: {e}"
+    except (_Bad, struct.error, UnicodeDecodeError, zstandard.ZstdError) as e:
+        zeros = None if finished else _zero_tail(buf, pos, nxt)
+        if zeros is not None:  # a record whose end was never written (a crash): a cut
+            out.truncated = True
+            out.error = (f"EndOfFile: the record at byte {pos} ends in zero bytes from byte "
+                         f"{zeros} to the end of the file (never written)")
+        elif isinstance(e, _Bad):
+            out.corrupt = out.error = str(e)
+        else:
+            out.corrupt = out.error = f"the record at byte {pos}: {type(e).__name__}: {e}"
     out.intact = pos
+
+
+def _zero_tail(buf, pos: int, nxt: int) -> int | None:
+    """Where the zero bytes start that fill the file from inside the record ``pos..nxt`` to
+    its end (what a crash leaves of pages never written), or None."""
+    nz = np.flatnonzero(np.frombuffer(buf[pos:], dtype=np.uint8))
+    first_zero = pos + int(nz[-1]) + 1 if nz.size else pos
+    return first_zero if first_zero < min(nxt, len(buf)) else None
 
 
 def _footer(buf, pos: int, end: int, out: Scan) -> None:

@@ -36,7 +36,7 @@ from .schemas import (
 )
 from .ticks import TickLayout
 
-__all__ = ["LogError", "LogTruncatedWarning", "Run", "read_run"]
+__all__ = ["LogError", "LogMissingError", "LogTruncatedWarning", "Run", "read_run"]
 
 _NS = 1_000_000_000
 
@@ -44,11 +44,22 @@ _NS = 1_000_000_000
 class LogError(ValueError):
     """A run log that cannot be read (damaged, cut before its layout, not MCAP), or that lacks
     what a command needs; the message is one line naming the file and what is wrong.
-    ``read_run``'s format errors (:class:`~twin.log.LogFormatError`) are LogErrors too."""
+    ``read_run``'s format errors (:class:`~twin.log.LogFormatError`) are LogErrors too.
+    ``exit_code``: 1 (a runtime failure); 2 for the subclasses that are bad input."""
+
+    exit_code = 1
+
+
+class LogMissingError(LogError):
+    """The log lacks topics or metadata a command needs (``Run.require``): bad input."""
+
+    exit_code = 2
 
 
 class _FormatError(LogFormatError, LogError):
-    """A LogFormatError raised by ``read_run``: also a LogError."""
+    """A LogFormatError raised by ``read_run``: also a LogError (bad input: exit code 2)."""
+
+    exit_code = 2
 
 
 class LogTruncatedWarning(UserWarning):
@@ -191,9 +202,9 @@ class Run:
         return f"log ends at t = {_num(t_end)} s{of}: {what}"
 
     def require(self, topics=(), metadata=(), command: str = "") -> None:
-        """Raise :class:`LogError` naming every topic (of ``topics``) and metadata record or
-        ``record.key`` (of ``metadata``) the log lacks, in one line; ``command`` names who
-        needs them."""
+        """Raise :class:`LogMissingError` (a LogError) naming, in one line, every topic (of
+        ``topics``) and metadata record or ``record.key`` (of ``metadata``) the log lacks;
+        ``command`` names who needs them."""
         missing = [t for t in topics if t not in self.topics]
         for m in metadata:
             rec, _, key = m.partition(".")
@@ -202,7 +213,7 @@ class Run:
                 missing.append(f"{'metadata ' if not key else ''}{m}")
         if missing:
             who = f" (needed by {command})" if command else ""
-            raise LogError(f"{self.path}: no {', '.join(missing)} in the log{who}")
+            raise LogMissingError(f"{self.path}: no {', '.join(missing)} in the log{who}")
 
     @property
     def counts(self) -> dict[str, int]:
@@ -324,7 +335,8 @@ def read_run(path, topics=None, *, salvage: bool = False) -> Run:
     run.size, run.intact = s.size, s.intact
     ticks = next((ch for ch in s.channels.values() if ch.topic == TICKS_TOPIC), None)
     if s.corrupt and not salvage:
-        n = len(s.messages.get(ticks.id, [])) if ticks is not None else 0
+        seqs = s.sequences.get(ticks.id, []) if ticks is not None else []
+        n = next((i for i, q in enumerate(seqs) if q != i), len(seqs))  # up to a lost block
         raise LogError(_damaged(run.path, s.corrupt, n))
     run.corrupt = s.corrupt
     for name, values in s.metadata:
