@@ -72,10 +72,9 @@ def _notices():
 def _unreadable(cause) -> bool:
     """A log that cannot be read (damaged, cut before its first block): exit code 1; a log
     of another format stays bad input (2)."""
-    from twin.log import LogFormatError
     from twin.log.reader import LogError
 
-    return isinstance(cause, LogError) and not isinstance(cause, LogFormatError)
+    return isinstance(cause, LogError) and cause.exit_code == 1
 
 
 def run(args) -> int:

@@ -49,7 +49,6 @@ def run(args) -> int:
     reason = writable_dir(out)
     if reason is not None:
         return _err(f"--out: cannot write into {args.out!r} ({reason})")
-    from twin.log import LogFormatError
     from twin.log.reader import LogError, read_run
 
     from . import build_report
@@ -57,10 +56,8 @@ def run(args) -> int:
     try:
         run_ = read_run(path)
         run_.rows()  # decoded here: a block that does not decode is a damaged log
-    except LogFormatError as exc:
-        return _err(f"RUN: {exc}")
-    except LogError as exc:  # damaged, or cut before its tick channel
-        return _err(f"RUN: {exc}", 1)
+    except LogError as exc:  # damaged or cut before its tick channel (1), another format (2)
+        return _err(f"RUN: {exc}", exc.exit_code)
     except OSError as exc:
         return _err(f"RUN: cannot read {args.run!r} ({exc.strerror or exc})")
     try:
