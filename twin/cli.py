@@ -265,6 +265,9 @@ def _dispatch(argv) -> int:
         from .design.cli import run as design_run
 
         return design_run(args)
+    if args.command in ("report", "render") and not str(args.out).strip():
+        # An empty --out would be the current directory (report) or no extension (render).
+        raise UsageError("--out: empty path")
     if args.command == "report":
         from .report.cli import run as report_run
 

@@ -326,10 +326,11 @@ def run(args) -> int:
     cmd = getattr(args, "design_command", None)
     prog = f"twin design {cmd}" if cmd else "twin design"
     if cmd is None:
-        parser = getattr(args, "_design_parser", None)
-        if parser is not None:
-            parser.print_help(sys.stderr)
+        print(f"{prog}: error: a sub-command is required: {', '.join(COMMANDS)} "
+              f"(see twin design --help)", file=sys.stderr)
         return 2
+    out = Path(args.out) if getattr(args, "out", None) else None
+    created = out is not None and not out.exists()
     try:
         {"optimize": _optimize, "ellipses": _ellipses, "workspace": _workspace,
          "datasheet": _datasheet}[cmd](args)
@@ -340,4 +341,7 @@ def run(args) -> int:
         where = f": {exc.filename!r}" if exc.filename else ""
         print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
+    finally:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # no empty folder left by a failed or refused command
     return 0
