@@ -590,9 +590,13 @@ def _chunk(buf, pos: int, body: int, nxt: int, out: Scan, want, on_messages) -> 
         raise _Bad(f"the chunk at byte {pos} claims {usize} bytes uncompressed")
     data = buf[p + 8:p + 8 + n]
     if comp == "zstd":
-        if zstandard.frame_content_size(data) not in (-1, usize):
-            raise _Bad(f"the chunk at byte {pos}: its two sizes disagree")
-        records = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        try:
+            if zstandard.frame_content_size(data) not in (-1, usize):
+                raise _Bad(f"the chunk at byte {pos}: its two sizes disagree")
+            records = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        except zstandard.ZstdError as e:
+            raise _Bad(f"the chunk at byte {pos} does not decompress ({e}: flipped or "
+                       f"overwritten bytes)") from None
     elif comp == "":
         records = bytes(data)
     else:
