@@ -47,9 +47,10 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
         K.control(t, c1, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
                   tick % every == 0, wd, flt)
         c3 = K._clock(fn, ts)
-        K.guard(t, lp, ls, wd, tk, ev)
+        K.guard(t, lp, ls, wd, tk, ev, flt)
         c4 = K._clock(fn, ts)
-        K.actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, c1)
+        K.actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, c1,
+                  flt)
         c5 = K._clock(fn, ts)
         K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
         c6 = K._clock(fn, ts)

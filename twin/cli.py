@@ -110,10 +110,12 @@ def _parser():
     c.add_argument("--no-models", action="store_true",
                    help="only the analytic self-checks (skip the MuJoCo cross-checks)")
     from .design.cli import add_parser as add_design
+    from .log.cli import add_parser as add_log
     from .render.cli import add_parser as add_render
     from .report.cli import add_parser as add_report
 
     add_design(sub)
+    add_log(sub)
     add_report(sub)
     add_render(sub)
     r = sub.add_parser("run", help="run a scenario headless and log it to MCAP")
@@ -124,6 +126,10 @@ def _parser():
     r.add_argument("--out", default="renders/runs", help="output directory (default %(default)s)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario parameter (repeatable)")
+    r.add_argument("--fault", action="append", default=[],
+                   metavar="KIND[:CHANNEL][=VALUE]@START-END",
+                   help="script a fault, e.g. encoder-stuck:A2@0.2-0.4 (repeatable; kinds in "
+                        "docs/teleop.md)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -164,6 +170,11 @@ def _run(args, parser) -> int:
                      RUN_BASE_BYTES + RUN_BYTES_PER_S * args.duration,
                      args.duration / RUN_REAL_TIME_FACTOR)
     params = scenarios.parameters(args.scenario, args.set, args.duration, args.seed)
+    if args.fault:
+        from .scenarios.faults import check_count, parse_fault
+
+        params["faults"] = check_count(list(params.get("faults", []))
+                                       + [parse_fault(f) for f in args.fault])
     duration = float(params["duration"])
     check_budget("--duration", f"{duration:g} s simulated",
                  RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / RUN_REAL_TIME_FACTOR)
@@ -207,6 +218,13 @@ def _run(args, parser) -> int:
           f"{summary['wall_time_s']:.1f} s ({summary['real_time_factor']:.2f}x real time); "
           f"max loop-closure violation {summary['closure_violation_max_m']:.2e} m; "
           f"watchdog trips {summary['watchdog_trips']}; log {summary['log']}")
+    for f in summary.get("faults", []):
+        def at(v):
+            return "never" if v is None else f"{v:.3f} s"
+        ch = f":{f['channel']}" if f["channel"] else ""
+        print(f"  fault {f['kind']}{ch} {f['start']:g}-{f['end']:g} s: detected "
+              f"{at(f['detected_at'])}, {'safe' if f['safe'] else 'NOT safe'}, recovered "
+              f"{at(f['recovered_at'])}")
     return 0
 
 
@@ -272,6 +290,10 @@ def _dispatch(argv) -> int:
         from .report.cli import run as report_run
 
         return report_run(args)
+    if args.command == "log":
+        from .log.cli import run as log_run
+
+        return log_run(args)
     if args.command == "render":
         from .render.cli import run as render_run
 
@@ -296,6 +318,11 @@ def _interruption(exc: BaseException) -> str | None:
             return "SIGTERM"
         if isinstance(e, KeyboardInterrupt):
             return "Ctrl-C"
+        if type(e).__name__ == "ArgumentError":  # ctypes re-raises one in a call as text
+            if ": Terminated" in str(e):
+                return "SIGTERM"
+            if ": KeyboardInterrupt" in str(e):
+                return "Ctrl-C"
         if isinstance(e, SystemExit) and isinstance(e.code, int) and e.code > 128:
             import signal
 

@@ -11,7 +11,7 @@ Foxglove topics and guarantees: docs/logging.md.
 This package imports neither mujoco nor the simulator.
 """
 
-from .reader import Run, read_run
+from .reader import LogError, LogMissingError, LogTruncatedWarning, Run, read_run
 from .schemas import (
     EVENTS_TOPIC,
     FOXGLOVE_LOG_LEVELS,
@@ -37,7 +37,10 @@ __all__ = [
     "TELEOP_LAYOUT",
     "TF_TOPIC",
     "TICKS_TOPIC",
+    "LogError",
     "LogFormatError",
+    "LogMissingError",
+    "LogTruncatedWarning",
     "LogValidationError",
     "Run",
     "RunLogger",

@@ -67,7 +67,11 @@ def load(name: str, schema: dict[str, Param],
         raise ParamError(f"{path}: no parameter file for scenario {name!r}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"{path}: {exc}") from None
-    params = {}
+    params: dict = {}
+    if "faults" in raw:  # scripted faults (twin.scenarios.faults), not a parameter
+        from .faults import check_count, faults_from_table
+
+        params["faults"] = check_count(faults_from_table(raw.pop("faults"), path.name))
     for key, value in raw.items():
         if key not in schema:
             raise ParamError(f"{path.name}: unknown key {key!r}; valid keys: {sorted(schema)}")

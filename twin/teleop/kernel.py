@@ -58,12 +58,18 @@ from .safety import watchdog_check
  LS_UNREACHABLE, LS_OVER_RMS, LS_NOISE_CURSOR, LS_EVENTS, LS_TIME) = range(16)
 LS_ENCODER_ERROR = 16  # the encoders could not be read last tick
 LS_DROPPED = 17  # events that did not fit this block's buffer
-LS_SIZE = 18
+LS_LAST_COUNTS = 18  # 7: the counts read last tick (NaN before the first)
+LS_LAST_FT = 25  # 6: the F/T reading delivered last tick
+LS_DETECTED = 31  # the fault code detected last tick (0: none), for the event's edge
+LS_DRIVE_BAD = 32  # 1 + the motor whose drive failed its current check this tick, else 0
+LS_SIZE = 33
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
  LP_SCALE, LP_SPEED_EVENT, LP_TARE_SAMPLES, LP_REARM, LP_HAS_OPERATOR, LP_HAS_PUSH) = range(12)
-LP_SIZE = 12
+LP_JUMP_COUNTS = 12  # 7: a count change per tick above this is implausible (an encoder glitch)
+LP_DRIVE_MIN = 19  # the drive current check applies to commands above this (A)
+LP_SIZE = 20
 
 # -- event codes (column 1 of the event buffer; columns: t, code, a, b) -------------------------
 EV_FT_SATURATED = 1
@@ -77,19 +83,41 @@ EV_RMS = 8
 EV_DRIVE_SATURATED = 9
 EV_MUJOCO_WARNING = 10  # a: mjtWarning index, b: new count
 EV_ENCODER = 11  # a: kernel status (out of range / not finite)
+EV_FAULT_DETECTED = 12  # a: fault kind (FAULT_*), b: channel (-1: none or all)
+EV_WATCHDOG_FAULT = 13  # the watchdog tripped on a detected fault
 
-# -- injected faults: rows of ``flt`` are (kind, t_start, t_end), active for t_start <= t < t_end
+# -- faults: the kinds injected (rows of ``flt``) are also the kinds detected ---------------------
 FAULT_FT_NAN = 1  # the F/T sensor's raw sample is NaN
 FAULT_MASTER_TAU_NAN = 2  # the master controller's torque command is NaN
-FAULT_MISSED_TICK = 3  # the controllers produce nothing in time (a missed deadline)
+FAULT_MISSED_TICK = 3  # deadline-miss: the controllers' commands come too late
+FAULT_ENCODER_NAN = 4  # an encoder channel cannot be read (the board reads NaN)
+FAULT_ENCODER_STUCK = 5  # a count frozen at its last value
+FAULT_ENCODER_JUMP = 6  # a glitch of ``value`` counts on a channel
+FAULT_FT_DROPOUT = 7  # the sensor sends no new sample (the last one repeated)
+FAULT_FT_SATURATE = 8  # the sensor's raw sample beyond its range
+FAULT_CONTROLLER_EXCEPTION = 9  # the teleoperation controller raised: no commands
+FAULT_DRIVE_FAIL = 10  # a motor's drive delivers no current
+# Rows of ``flt`` (float64, FLT_COLS): kind, t_start, t_end (active t_start <= t < t_end),
+# channel (motor index 0..6, -1 all), value (counts of a jump); then what the loop found:
+# the time it was detected (NaN: not yet), ticks on which outputs passed while it was active
+# and detected but not detected this tick, the time the watchdog re-armed after its end.
+(FLT_KIND, FLT_START, FLT_END, FLT_CHANNEL, FLT_VALUE, FLT_DETECTED, FLT_UNSAFE,
+ FLT_RECOVERED) = range(8)
+FLT_COLS = 8
 
 
 @njit
 def _fault(flt, kind, t):
+    """The row of an active injected fault of ``kind`` at time t, or -1."""
     for r in range(flt.shape[0]):
-        if flt[r, 0] == kind and flt[r, 1] <= t < flt[r, 2]:
-            return True
-    return False
+        if flt[r, FLT_KIND] == kind and flt[r, FLT_START] <= t < flt[r, FLT_END]:
+            return r
+    return -1
+
+
+@njit
+def _on_channel(flt, r, i):
+    return r >= 0 and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)
 
 
 # -- slots of the tick record ``tk`` (float64) ---------------------------------------------------
@@ -106,7 +134,11 @@ TK_TAU_M = 53  # 7 motor torques applied
 TK_PRODUCED = 60  # the controllers produced their commands in time
 TK_OK = 61  # the watchdog let them through
 TK_CTRL_S = 62  # wall time of sense + control + guard + drives (s)
-TK_SIZE = 63
+TK_FT_FRESH = 63  # the F/T sample is new (its sequence number advanced)
+TK_FT_SAT = 64  # the F/T sample saturated
+TK_RESIDUAL_BAD = 65  # the master's closure residual exceeded its limit
+TK_RAISED = 66  # the teleoperation controller raised (no commands)
+TK_SIZE = 67
 
 # columns of the row
 _C_MJ = _L.column("/master/joint_state", "position")
@@ -188,11 +220,19 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     angles, counts = sc[0], sc[1]
     m_qpos, s_qpos, ft_adr = idx[0], idx[3], idx[6]
     tk[TK_T] = t
+    r_nan = _fault(flt, FAULT_ENCODER_NAN, t)
     for i in range(7):
-        angles[i] = qpos[m_qpos[i]]
+        angles[i] = math.nan if _on_channel(flt, r_nan, i) else qpos[m_qpos[i]]
     status = encoder_read(enc_p, enc_s, angles, counts)
+    r_stuck = _fault(flt, FAULT_ENCODER_STUCK, t)
+    r_jump = _fault(flt, FAULT_ENCODER_JUMP, t)
     for i in range(7):
-        tk[TK_COUNTS + i] = float(counts[i]) if status >= 0 else math.nan
+        c = float(counts[i]) if status >= 0 else math.nan
+        if _on_channel(flt, r_stuck, i):
+            c = ls[LS_LAST_COUNTS + i]
+        if _on_channel(flt, r_jump, i):
+            c += flt[r_jump, FLT_VALUE]
+        tk[TK_COUNTS + i] = c
     if status < 0 and ls[LS_ENCODER_ERROR] == 0.0:  # an event when the fault starts
         _event(ev, ls, t, EV_ENCODER, status, 0)
     ls[LS_ENCODER_ERROR] = 1.0 if status < 0 else 0.0
@@ -205,20 +245,31 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     raw, wrench, sat = sc[2], sc[3], sc[4]
     for i in range(6):
         raw[i] = sensordata[ft_adr[i]]
-    if _fault(flt, FAULT_FT_NAN, t):
+    if _fault(flt, FAULT_FT_NAN, t) >= 0:
         raw[:] = math.nan
-    if _all_finite(raw):
+    if _fault(flt, FAULT_FT_SATURATE, t) >= 0:
+        raw[:] = 1e6  # far beyond any range: every axis clips
+    tk[TK_FT_SAT] = 0.0
+    tk[TK_FT_FRESH] = 1.0
+    if _fault(flt, FAULT_FT_DROPOUT, t) >= 0:  # no new sample: the last one again
+        tk[TK_FT_FRESH] = 0.0
+        for i in range(6):
+            tk[TK_FT + i] = ls[LS_LAST_FT + i]
+    elif _all_finite(raw):
         cur = int(ls[LS_NOISE_CURSOR])
         ls[LS_NOISE_CURSOR] = cur + 1
         n_sat = ft_read(ft_p, ft_s, raw, t, noise[cur], wrench, sat)
         for i in range(6):
             tk[TK_FT + i] = wrench[i]
+        tk[TK_FT_SAT] = 1.0 if n_sat > 0 else 0.0
         if n_sat > 0 and ls[LS_FT_SATURATED] == 0.0:
             _event(ev, ls, t, EV_FT_SATURATED, 0, 0)
         ls[LS_FT_SATURATED] = 1.0 if n_sat > 0 else 0.0
     else:  # a faulty sample is passed on as NaN for the watchdog to catch
         for i in range(6):
             tk[TK_FT + i] = math.nan
+    for i in range(6):
+        ls[LS_LAST_FT + i] = tk[TK_FT + i]
 
 
 @njit
@@ -234,56 +285,69 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
     for i in range(6):
         qs[i] = tk[TK_QS + i]
         ft[i] = tk[TK_FT + i]
-    # the slave wrench at the tool point, rotated into {B}
-    sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
-    if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
-        crs_forward(sgeom, qs, T_s)
-        R_s = np.ascontiguousarray(T_s[:3, :3])
-        R_ft = np.dot(R_s, R_6_ft)
-        f0 = np.dot(R_ft, np.ascontiguousarray(ft[:3]))
-        m_ft = np.dot(R_ft, np.ascontiguousarray(ft[3:]))
-        r = np.dot(R_s, p_6_ft)  # sensor origin relative to the tool point, in {0}
-        w0[0], w0[1], w0[2] = f0[0], f0[1], f0[2]
-        w0[3] = m_ft[0] + (r[1] * f0[2] - r[2] * f0[1])  # moment about the tool point
-        w0[4] = m_ft[1] + (r[2] * f0[0] - r[0] * f0[2])
-        w0[5] = m_ft[2] + (r[0] * f0[1] - r[1] * f0[0])
-        map_wrench(R_map, w0, w_B)
-    # master: pose estimate, counterbalance, rendering
-    residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
-    ok_render = False
-    if valid:
-        if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
-            master_gravity(fn, mgd, mgeom, q, tau_g)
-        ok_render, _ = master_render(mgeom, mprm, q, sensing, w_B, tau_g, mlimit, wcmd, tau)
-        valid = ok_render
-    if not valid:
+    raised = _fault(flt, FAULT_CONTROLLER_EXCEPTION, t) >= 0
+    tk[TK_RAISED] = 1.0 if raised else 0.0
+    tk[TK_RESIDUAL_BAD] = 0.0
+    if raised:  # the teleoperation step raised: no master command, no new set-point
         for i in range(6):
             wcmd[i] = 0.0
         for i in range(7):
             tau[i] = 0.0
-        ls[LS_REJECTED] += 1.0
-    # slave: a new set-point every command period unless held
-    map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
-    held = not valid or wd[0] != 0.0
-    if k_cmd and not held:
-        reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
-        if not reachable:
-            ls[LS_UNREACHABLE_TICKS] += 1.0
-            if ls[LS_UNREACHABLE] == 0.0:
-                _event(ev, ls, t, EV_UNREACHABLE, 0, 0)
-        elif ls[LS_UNREACHABLE] != 0.0:
-            _event(ev, ls, t, EV_REACHABLE, 0, 0)
-        ls[LS_UNREACHABLE] = 0.0 if reachable else 1.0
-        # A one-count step of the master's encoders can exceed a joint's speed limit for a
-        # single 1 ms set-point; report only a limit that lasts, in set-points (not ticks).
-        ls[LS_SPEED_RUN] = ls[LS_SPEED_RUN] + 1.0 if sst[26] != 0.0 else 0.0
-        if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
-            _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
-            ls[LS_SPEED_EVENTS] += 1.0
+        T[:, :] = math.nan
+        T_cmd[:, :] = math.nan
+    else:
+        # the slave wrench at the tool point, rotated into {B}
+        sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
+        if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
+            crs_forward(sgeom, qs, T_s)
+            R_s = np.ascontiguousarray(T_s[:3, :3])
+            R_ft = np.dot(R_s, R_6_ft)
+            f0 = np.dot(R_ft, np.ascontiguousarray(ft[:3]))
+            m_ft = np.dot(R_ft, np.ascontiguousarray(ft[3:]))
+            r = np.dot(R_s, p_6_ft)  # sensor origin relative to the tool point, in {0}
+            w0[0], w0[1], w0[2] = f0[0], f0[1], f0[2]
+            w0[3] = m_ft[0] + (r[1] * f0[2] - r[2] * f0[1])  # moment about the tool point
+            w0[4] = m_ft[1] + (r[2] * f0[0] - r[0] * f0[2])
+            w0[5] = m_ft[2] + (r[0] * f0[1] - r[1] * f0[0])
+            map_wrench(R_map, w0, w_B)
+        # master: pose estimate, counterbalance, rendering
+        residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
+        if abs(residual) > lp[LP_RESIDUAL_LIMIT]:  # NaN (no reading) is not a residual
+            tk[TK_RESIDUAL_BAD] = 1.0
+        ok_render = False
+        if valid:
+            if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
+                master_gravity(fn, mgd, mgeom, q, tau_g)
+            ok_render, _ = master_render(mgeom, mprm, q, sensing, w_B, tau_g, mlimit, wcmd, tau)
+            valid = ok_render
+        if not valid:
+            for i in range(6):
+                wcmd[i] = 0.0
+            for i in range(7):
+                tau[i] = 0.0
+            ls[LS_REJECTED] += 1.0
+        # slave: a new set-point every command period unless held
+        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
+        held = not valid or wd[0] != 0.0
+        if k_cmd and not held:
+            reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
+            if not reachable:
+                ls[LS_UNREACHABLE_TICKS] += 1.0
+                if ls[LS_UNREACHABLE] == 0.0:
+                    _event(ev, ls, t, EV_UNREACHABLE, 0, 0)
+            elif ls[LS_UNREACHABLE] != 0.0:
+                _event(ev, ls, t, EV_REACHABLE, 0, 0)
+            ls[LS_UNREACHABLE] = 0.0 if reachable else 1.0
+            # A one-count step of the master's encoders can exceed a joint's speed limit for a
+            # single 1 ms set-point; report only a limit that lasts, in set-points (not ticks).
+            ls[LS_SPEED_RUN] = ls[LS_SPEED_RUN] + 1.0 if sst[26] != 0.0 else 0.0
+            if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
+                _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
+                ls[LS_SPEED_EVENTS] += 1.0
     if sprm[27] != 0.0:  # the slave's gravity feed-forward is on (slave.py param layout)
         slave_gravity(fn, gsd, qs, tau_gs)
     slave_torques(sprm, sst, smp, sms, smg, smc, qs, t, tau_gs, tau_s)
-    if _fault(flt, FAULT_MASTER_TAU_NAN, t):
+    if _fault(flt, FAULT_MASTER_TAU_NAN, t) >= 0:
         tau[:] = math.nan
     for i in range(7):
         tk[TK_TAU + i] = tau[i]
@@ -292,20 +356,94 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         tk[TK_TAU_S + i] = tau_s[i]
     elapsed = _clock(fn, sc[20]) - t0
     in_time = lp[LP_DEADLINE] <= 0.0 or elapsed <= lp[LP_DEADLINE]
-    tk[TK_PRODUCED] = 1.0 if in_time and not _fault(flt, FAULT_MISSED_TICK, t) else 0.0
+    tk[TK_PRODUCED] = 1.0 if (in_time and not raised
+                              and _fault(flt, FAULT_MISSED_TICK, t) < 0) else 0.0
 
 
 @njit
-def guard(t, lp, ls, wd, tk, ev):
-    """The watchdog on the tick's readings and commands; ``tk[TK_OK]``."""
+def detect(lp, ls, tk):
+    """(kind, channel) of the first fault this tick's readings and commands show, (0, -1) if
+    none.  Each check is a symptom the real controller can see; the kind it names is the
+    fault that shows it (``FAULT_*``):
+
+    * a count that cannot be read: encoder-nan; a count that moved more in one tick than a
+      hand can turn the joint (``LP_JUMP_COUNTS``): encoder-jump, on that channel;
+    * the seven counts disagree about the stylus (closure residual over its limit; the seven
+      encoders over-determine its six DOF): encoder-stuck (or slipped).  Only the part of
+      a stuck count's error that the one redundant DOF sees shows (docs/teleop.md);
+    * the F/T sample not finite: ft-nan; not new (its sequence number did not advance):
+      ft-dropout; clipped: ft-saturate;
+    * a command not finite: master-tau-nan; none produced: controller-exception if the step
+      raised, else deadline-miss;
+    * a drive's current monitor below half its command (``actuate``, this tick): drive-fail.
+    """
+    c = tk[TK_COUNTS:TK_COUNTS + 7]
+    if not _all_finite(c):
+        return FAULT_ENCODER_NAN, -1
+    for i in range(7):
+        if abs(c[i] - ls[LS_LAST_COUNTS + i]) > lp[LP_JUMP_COUNTS + i]:  # False on NaN
+            return FAULT_ENCODER_JUMP, i
+    if tk[TK_RESIDUAL_BAD] != 0.0:
+        return FAULT_ENCODER_STUCK, -1
+    if not _all_finite(tk[TK_FT:TK_FT + 6]):
+        return FAULT_FT_NAN, -1
+    if tk[TK_FT_FRESH] == 0.0:
+        return FAULT_FT_DROPOUT, -1
+    if tk[TK_FT_SAT] != 0.0:
+        return FAULT_FT_SATURATE, -1
+    if not (_all_finite(tk[TK_TAU:TK_TAU + 7]) and _all_finite(tk[TK_TAU_S:TK_TAU_S + 6])):
+        return FAULT_MASTER_TAU_NAN, -1
+    if tk[TK_PRODUCED] == 0.0:
+        return (FAULT_CONTROLLER_EXCEPTION if tk[TK_RAISED] != 0.0 else FAULT_MISSED_TICK), -1
+    return 0, -1
+
+
+@njit
+def _note_detected(t, flt, kind):
+    """The first detection of each active injected fault of ``kind`` (the run summary's
+    ``faults``: ``detected_at``)."""
+    for r in range(flt.shape[0]):
+        if (flt[r, FLT_KIND] == kind and kind != 0 and flt[r, FLT_START] <= t < flt[r, FLT_END]
+                and flt[r, FLT_DETECTED] != flt[r, FLT_DETECTED]):
+            flt[r, FLT_DETECTED] = t
+
+
+@njit
+def _note_passed(t, flt):
+    """The outputs passed to the actuators on this tick: counted against every active
+    injected fault already detected (``safe`` is no such tick)."""
+    for r in range(flt.shape[0]):
+        if (flt[r, FLT_KIND] != 0.0 and flt[r, FLT_START] <= t < flt[r, FLT_END]
+                and flt[r, FLT_DETECTED] == flt[r, FLT_DETECTED]):
+            flt[r, FLT_UNSAFE] += 1.0
+
+
+@njit
+def guard(t, lp, ls, wd, tk, ev, flt):
+    """Fault detection and the watchdog on the tick's readings and commands; ``tk[TK_OK]``."""
+    kind, channel = detect(lp, ls, tk)
+    if kind == 0 and ls[LS_DRIVE_BAD] != 0.0:  # the current check of the last tick
+        kind, channel = FAULT_DRIVE_FAIL, int(ls[LS_DRIVE_BAD]) - 1
+    if kind != 0 and kind != ls[LS_DETECTED]:
+        _event(ev, ls, t, EV_FAULT_DETECTED, kind, channel)
+    ls[LS_DETECTED] = kind
+    _note_detected(t, flt, kind)
+    for i in range(7):
+        ls[LS_LAST_COUNTS + i] = tk[TK_COUNTS + i]
     finite = (_all_finite(tk[TK_COUNTS:TK_COUNTS + 7]) and _all_finite(tk[TK_FT:TK_FT + 6])
               and _all_finite(tk[TK_TAU:TK_TAU + 7]) and _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]))
     produced = tk[TK_PRODUCED] != 0.0
-    ok, code, good = watchdog_check(wd, lp[LP_REARM], produced, finite)
+    ok, code, good = watchdog_check(wd, lp[LP_REARM], produced, finite and kind == 0)
     if code == 1:
-        _event(ev, ls, t, EV_WATCHDOG_MISSED if not produced else EV_WATCHDOG_NONFINITE, 0, 0)
+        _event(ev, ls, t, EV_WATCHDOG_MISSED if not produced else
+               (EV_WATCHDOG_NONFINITE if not finite else EV_WATCHDOG_FAULT), 0, 0)
     elif code == 2:
         _event(ev, ls, t, EV_WATCHDOG_REARMED, good, 0)
+        for r in range(flt.shape[0]):
+            if (flt[r, FLT_KIND] != 0.0 and t >= flt[r, FLT_END]
+                    and flt[r, FLT_DETECTED] == flt[r, FLT_DETECTED]
+                    and flt[r, FLT_RECOVERED] != flt[r, FLT_RECOVERED]):
+                flt[r, FLT_RECOVERED] = t
     tk[TK_OK] = 1.0 if ok else 0.0
     if not _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]):
         for i in range(6):
@@ -313,8 +451,12 @@ def guard(t, lp, ls, wd, tk, ev):
 
 
 @njit
-def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0):
-    """Drive model, motors, slave torques, operator grip and push into MuJoCo's inputs."""
+def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0, flt):
+    """Drive model, motors, slave torques, operator grip and push into MuJoCo's inputs.
+
+    The drives' current monitors are read back: a drive delivering less than half of a
+    command above ``LP_DRIVE_MIN`` has failed; the master's torques are then zeroed on this
+    tick and the watchdog trips on the next (``guard``)."""
     qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
         warn, xpos, xmat, eq_data = mjb
     enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
@@ -324,9 +466,26 @@ def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, e
     for i in range(7):
         desired[i] = tk[TK_TAU + i] / kt[i] if ok else 0.0
     n_sat = drive_command(drv_p, desired, volt, code, dirs, cur, sat)
+    r_drive = _fault(flt, FAULT_DRIVE_FAIL, t)
+    ls[LS_DRIVE_BAD] = 0.0
+    for i in range(7):
+        expected = cur[i]
+        if _on_channel(flt, r_drive, i):
+            cur[i] = 0.0  # the failed drive delivers nothing
+        if abs(expected) > lp[LP_DRIVE_MIN] and abs(cur[i]) < 0.5 * abs(expected):
+            if ls[LS_DRIVE_BAD] == 0.0:
+                ls[LS_DRIVE_BAD] = i + 1.0
+            ok = False
+    if ok != (tk[TK_OK] != 0.0):  # found here: safe at once, reported as detected now
+        if ls[LS_DETECTED] != FAULT_DRIVE_FAIL:
+            _event(ev, ls, t, EV_FAULT_DETECTED, FAULT_DRIVE_FAIL, ls[LS_DRIVE_BAD] - 1.0)
+        ls[LS_DETECTED] = FAULT_DRIVE_FAIL
+        _note_detected(t, flt, FAULT_DRIVE_FAIL)
+        tk[TK_OK] = 0.0
     tk[TK_CTRL_S] = _clock(fn, sc[20]) - t0
     if ok:
         motor_torque(kt, cur, tau_m)
+        _note_passed(t, flt)
     else:
         tau_m[:] = 0.0
     for i in range(7):
@@ -480,8 +639,9 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
         sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
         control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
                 wd, flt)
-        guard(t, lp, ls, wd, tk, ev)
-        actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0)
+        guard(t, lp, ls, wd, tk, ev, flt)
+        actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0,
+                flt)
         record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
         ccall(fn[F_STEP2], (m_addr, d_addr))
         t = t + lp[LP_DT]  # what mj_step2 does to d.time

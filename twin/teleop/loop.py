@@ -40,6 +40,7 @@ from twin.controllers.slave import SlaveConfig, SlaveController
 from twin.hardware import DriveBank, EncoderBank, ForceTorqueSensor, MotorBank
 from twin.hardware.ft_sensor import TARE_SAMPLES
 from twin.log.ticks import TELEOP_LAYOUT
+from twin.scenarios.faults import FAULT_KINDS as _TAKES_CHANNEL
 from twin.sim._mjc import MJ
 from twin.sim.gravity import MasterGravity, SlaveGravity
 from twin.sim.operator import Grip, Operator
@@ -61,6 +62,26 @@ BLOCK_TICKS = 50
 
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
+
+#: A master joint rate no hand reaches through the linkage (rad/s), an ESTIMATE: the
+#: scenarios' fastest motion turns a motor at 2.4 rad/s, a brisk hand perhaps 5; a count
+#: change per tick above this rate (13 counts of the 4000-count encoders, 5 of the roll's
+#: 1440) is an encoder glitch (``encoder-jump``).
+MAX_JOINT_RATE = 20.0
+
+#: Command current (A) above which a drive's current monitor is checked, an ESTIMATE: 2 %
+#: of the smallest peak current of the drives (docs/hardware.md), above a monitor's offset.
+DRIVE_CHECK_MIN_A = 0.02
+
+#: Fault kinds (``TeleopLoop.inject``, the ``--fault`` option and a scenario's ``faults``;
+#: names and channels from twin.scenarios.faults): kernel code, and whether it takes a motor.
+_CODES = {"encoder-nan": K.FAULT_ENCODER_NAN, "encoder-stuck": K.FAULT_ENCODER_STUCK,
+          "encoder-jump": K.FAULT_ENCODER_JUMP, "drive-fail": K.FAULT_DRIVE_FAIL,
+          "ft-nan": K.FAULT_FT_NAN, "ft-dropout": K.FAULT_FT_DROPOUT,
+          "ft-saturate": K.FAULT_FT_SATURATE, "controller-exception": K.FAULT_CONTROLLER_EXCEPTION,
+          "deadline-miss": K.FAULT_MISSED_TICK, "master-tau-nan": K.FAULT_MASTER_TAU_NAN}
+FAULT_KINDS = {name: (_CODES[name], chan) for name, chan in _TAKES_CHANNEL.items()}
+_KIND_NAMES = {code: name for name, (code, _) in FAULT_KINDS.items()}
 
 
 
@@ -235,29 +256,74 @@ class TeleopLoop:
                        else (np.zeros(6), np.zeros(4), np.zeros(3), np.zeros(9)))
         self._op_wrench = self.operator.wrench_B if self.operator else np.zeros(6)
         self._op_prm = op_prm
-        self._faults = np.zeros((8, 3))
+        self._faults = np.zeros((8, K.FLT_COLS))
+        self._ls[K.LS_LAST_COUNTS:K.LS_LAST_COUNTS + 7] = math.nan  # none read yet
+        lp[K.LP_JUMP_COUNTS:K.LP_JUMP_COUNTS + 7] = (MAX_JOINT_RATE * cfg.control_dt
+                                                      / np.asarray(self.encoders.step))
+        lp[K.LP_DRIVE_MIN] = DRIVE_CHECK_MIN_A
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
 
-    #: Faults :meth:`inject` knows, by name.
-    FAULTS = {"ft_nan": K.FAULT_FT_NAN, "master_tau_nan": K.FAULT_MASTER_TAU_NAN,
-              "missed_tick": K.FAULT_MISSED_TICK}
+    #: Faults :meth:`inject` knows, by name (the old names are kept as aliases).
+    FAULTS = {**{k: v[0] for k, v in FAULT_KINDS.items()}, "ft_nan": K.FAULT_FT_NAN,
+              "master_tau_nan": K.FAULT_MASTER_TAU_NAN, "missed_tick": K.FAULT_MISSED_TICK}
 
-    def inject(self, fault: str, t_start: float, t_end: float) -> None:
-        """Inject ``fault`` for ticks with t_start <= t < t_end (s): ``ft_nan`` (the F/T raw
-        sample is NaN), ``master_tau_nan`` (the master controller commands NaN torques),
-        ``missed_tick`` (the controllers miss their deadline).  The safety layer must catch
-        each (docs/teleop.md); at most 8 faults per run."""
+    def inject(self, fault: str, t_start: float, t_end: float, channel: str | None = None,
+               value: float = 0.0) -> None:
+        """Inject ``fault`` for ticks with t_start <= t < t_end (s of simulated time).
+
+        Kinds (docs/teleop.md, "Faults"): ``encoder-nan``, ``encoder-stuck``,
+        ``encoder-jump`` (``value`` counts), ``drive-fail`` on a motor ``channel`` A1..A7
+        (None: all seven); ``ft-nan``, ``ft-dropout``, ``ft-saturate``,
+        ``controller-exception``, ``deadline-miss``, ``master-tau-nan``.  The loop must
+        detect each, make it safe and recover after it; :meth:`fault_report` says whether
+        it did.  At most 8 faults per run."""
         if fault not in self.FAULTS:
-            raise ValueError(f"fault: {fault!r} is unknown; choose one of {sorted(self.FAULTS)}")
+            raise ValueError(f"fault: {fault!r} is unknown; choose one of "
+                             f"{sorted(FAULT_KINDS)}")
         if not (math.isfinite(t_start) and math.isfinite(t_end) and t_start < t_end):
             raise ValueError(f"t_start, t_end: need finite t_start < t_end, got {t_start}, "
                              f"{t_end}")
-        free = np.nonzero(self._faults[:, 0] == 0)[0]
+        code = self.FAULTS[fault]
+        takes_channel = FAULT_KINDS[_KIND_NAMES[code]][1]
+        ch = -1
+        if channel is not None:
+            if not takes_channel:
+                raise ValueError(f"channel: {fault} has no channel (got {channel!r})")
+            if channel not in MASTER_JOINT_NAMES:
+                raise ValueError(f"channel: {channel!r} is not a motor; choose one of "
+                                 f"{MASTER_JOINT_NAMES}")
+            ch = MASTER_JOINT_NAMES.index(channel)
+        if not math.isfinite(value):
+            raise ValueError(f"value: must be finite, got {value!r}")
+        if code == K.FAULT_ENCODER_JUMP and (value == 0 or value != round(value)):
+            raise ValueError(f"value: an encoder jump is a whole number of counts other "
+                             f"than 0, got {value!r}")
+        free = np.nonzero(self._faults[:, K.FLT_KIND] == 0)[0]
         if not free.size:
             raise ValueError(f"fault: at most {len(self._faults)} injected faults per run")
-        self._faults[free[0]] = (self.FAULTS[fault], t_start, t_end)
+        self._faults[free[0]] = (code, t_start, t_end, ch, value, math.nan, 0.0, math.nan)
+
+    def fault_report(self) -> list[dict]:
+        """Each injected fault: ``kind``, ``channel`` (A1..A7 or None), ``start``, ``end``,
+        ``detected_at`` (s, None if never), ``safe`` (detected, and no tick from then to
+        its end passed commands to the actuators), ``recovered_at`` (s: the watchdog
+        re-armed after its end; None if not yet or never tripped)."""
+        out = []
+        for kind, t0, t1, ch, value, det, unsafe, rec in self._faults.tolist():
+            if kind == 0:
+                continue
+            name = _KIND_NAMES[int(kind)]
+            r = {"kind": name, "channel": MASTER_JOINT_NAMES[int(ch)] if ch >= 0 else None,
+                 "start": t0, "end": t1,
+                 "detected_at": None if math.isnan(det) else round(det, 9),
+                 "safe": bool(not math.isnan(det) and unsafe == 0),
+                 "recovered_at": None if math.isnan(rec) else round(rec, 9)}
+            if name == "encoder-jump":
+                r["value"] = int(value)
+            out.append(r)
+        return out
 
     # -- running --------------------------------------------------------------------------------
     @property
@@ -388,6 +454,12 @@ def _event_text(code: int, a: float, b: float) -> tuple[str, str]:
             name = f"warning {int(a)}"
         return "error", (f"simulator: MuJoCo {name} x{int(b)} this tick (unstable or "
                          "non-finite state)")
+    if code == K.EV_FAULT_DETECTED:
+        name = _KIND_NAMES.get(int(a), f"kind {int(a)}")
+        where = f" on {MASTER_JOINT_NAMES[int(b)]}" if 0 <= int(b) < 7 else ""
+        return "error", f"fault detected: {name}{where}"
+    if code == K.EV_WATCHDOG_FAULT:
+        return trip_event(False, "fault detected")
     if code == K.EV_ENCODER:
         return "error", "master: encoder counts could not be read (angle not finite or "\
                         "beyond the 24-bit counter); reading rejected"

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import scenarios
+from twin._outputs import write_text_atomic
 from twin.log import RunLogger
 
 from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
@@ -37,6 +38,9 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     meta = {"scenario": name, "seed": params["seed"], "parameters": params}
     start = time.perf_counter()
     loop = TeleopLoop(cfg, script, push)
+    for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
+        loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
+                    value=float(f["value"] or 0))
     n = round(cfg.duration / cfg.control_dt)
     status = "completed"
     with RunLogger(mcap_path, meta, static_frames=static_frames(loop), tf_frames=TF_FRAMES,
@@ -50,7 +54,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 done += k
                 if progress and done % 200 < k:
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemExit):  # Ctrl-C; SIGTERM (the logger's SystemExit)
             status = "interrupted"
             raise
         except BaseException:
@@ -61,7 +65,8 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 sys.stderr.write("\n")
             wall = time.perf_counter() - start
             summary = _summary(name, params, loop, wall, status, mcap_path)
-            (out_dir / f"{name}.summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            write_text_atomic(out_dir / f"{name}.summary.json",
+                              json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -88,4 +93,5 @@ def _summary(name, params, loop, wall, status, mcap_path) -> dict:
         "slave_unreachable_ticks": st["unreachable_ticks"],
         "rejected_master_readings": st["rejected_readings"],
         "master_final_speed_rad_s": float(np.abs(v).max()),
+        "faults": loop.fault_report(),
     }

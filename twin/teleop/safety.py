@@ -78,8 +78,10 @@ class Watchdog:
         return ev
 
 
-def trip_event(missed: bool) -> tuple[str, str]:
-    reason = "missed tick" if missed else "non-finite value"
+def trip_event(missed: bool, reason: str | None = None) -> tuple[str, str]:
+    """(level, text) of a trip: a missed tick, a non-finite value, or ``reason``."""
+    if reason is None:
+        reason = "missed tick" if missed else "non-finite value"
     return "error", f"watchdog: {reason}; master torques zeroed, slave held"
 
 

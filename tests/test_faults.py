@@ -1,0 +1,160 @@
+"""The fault matrix: every fault kind in every scenario, a short run each, through
+``twin run``'s own path (``run_scenario`` with a scripted fault): detected (the right kind,
+within its stated latency), safe (the outputs forced safe from detection to the end, the
+slave held: it stops on its path, within 2 mm of the fault-free run's track, and nothing
+non-finite reaches an actuator), recovered (the watchdog re-armed, the slave
+back on the fault-free track), and the log readable to its end.
+
+A fault that changes nothing the controllers see cannot be detected, and need not be: a
+stuck count of a joint that does not move, a dead drive that is commanded no current.  Those
+cases must be harmless instead (the slave on the fault-free track throughout)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from twin import scenarios
+from twin.log import read_run
+from twin.log.ticks import TELEOP_LAYOUT as L
+from twin.scenarios.faults import FAULT_KINDS, ParamError, parse_fault
+from twin.teleop.loop import DRIVE_CHECK_MIN_A
+from twin.teleop.run import run_scenario
+
+START, END, DURATION = 0.6, 0.8, 1.4
+SCENARIOS = ["idle", "free-motion", "force-feedback", "contact"]
+SPEC = {"encoder-nan": "encoder-nan:A1", "encoder-stuck": "encoder-stuck:A1",
+        "encoder-jump": "encoder-jump:A1=500", "drive-fail": "drive-fail:A1"}
+#: Detection latency after the fault starts (s): the tick itself, except a stuck count (its
+#: error must grow to the closure residual's limit) and a dead drive (checked on its first
+#: command above DRIVE_CHECK_MIN_A, counted from then).
+LATENCY = {"encoder-stuck": 0.15}
+POSE = L.column("/slave/pose", "pose.position")
+CMD = L.column("/slave/pose_cmd", "pose.position")
+COUNTS = L.column("/master/motors", "counts")
+CURRENT = L.column("/master/motors", "current")
+EFFORTS = [L.column("/master/joint_state", "effort") + i for i in range(7)] + \
+          [L.column("/slave/joint_state", "effort") + i for i in range(6)]
+
+
+def _run(tmp_path, name, faults=()):
+    p = scenarios.parameters(name, duration=DURATION)
+    p["faults"] = [parse_fault(f) for f in faults]
+    s = run_scenario(name, p, tmp_path / ("fault" if faults else "free"), progress=False)
+    run = read_run(s["log"])
+    assert run.complete and not run.truncated and run.status == "completed"
+    rows = run.rows()
+    assert len(rows) == round(DURATION / 1e-3)  # readable to its end
+    return s, rows
+
+
+@pytest.fixture(scope="module")
+def fault_free(tmp_path_factory):
+    return {n: _run(tmp_path_factory.mktemp(n), n)[1] for n in SCENARIOS}
+
+
+def _tracking(rows):
+    """Distance of the slave's tool from its command (m), per tick."""
+    return np.linalg.norm(rows[:, POSE:POSE + 3] - rows[:, CMD:CMD + 3], axis=1)
+
+
+def _observable(kind, clean, t):
+    """Whether the fault changes what the controllers see in the fault-free run's window."""
+    w = (t >= START) & (t < END)
+    if kind == "encoder-stuck":
+        c = clean[w, COUNTS]
+        return np.abs(c - c[0]).max() > 3  # the joint turns: the frozen count is wrong
+    if kind == "drive-fail":
+        return np.abs(clean[w, CURRENT]).max() > DRIVE_CHECK_MIN_A
+    return True
+
+
+@pytest.mark.parametrize("kind", sorted(FAULT_KINDS))
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_fault_is_detected_made_safe_and_recovered(tmp_path, fault_free, name, kind):
+    clean = fault_free[name]
+    summary, rows = _run(tmp_path, name, [f"{SPEC.get(kind, kind)}@{START}-{END}"])
+    t = rows[:, 0]
+    assert np.isfinite(rows[:, EFFORTS]).all()  # nothing non-finite reached an actuator
+    (f,) = summary["faults"]
+    assert (f["kind"], f["start"], f["end"]) == (kind, START, END)
+    err = np.linalg.norm(rows[:, POSE:POSE + 3] - clean[:, POSE:POSE + 3], axis=1)
+    if not _observable(kind, clean, t):
+        assert err.max() < 1e-3, "an unseen fault must be harmless"
+        return
+    assert f["detected_at"] is not None, f"{kind} not detected in {name}"
+    first = START
+    if kind == "drive-fail":  # from its first command above the check's threshold
+        w = (t >= START) & (np.abs(clean[:, CURRENT]) > DRIVE_CHECK_MIN_A)
+        first = t[np.argmax(w)]
+    assert first <= f["detected_at"] <= first + LATENCY.get(kind, 0.0015)
+    assert f["safe"]
+    # held: the slave stops on its path, never leaves the fault-free run's track by 2 mm
+    held = rows[(t >= f["detected_at"]) & (t < END), POSE:POSE + 3]
+    track = clean[(t >= START - 0.1) & (t < END + 0.1), POSE:POSE + 3]
+    off = np.linalg.norm(held[:, None, :] - track[None, :, :], axis=2).min(axis=1)
+    assert off.max() < 2e-3
+    assert f["recovered_at"] is not None and END <= f["recovered_at"] <= END + 0.15
+    # tracking again within 0.5 s: the slave on its command as closely as without the
+    # fault (the master itself may be elsewhere now: idle's is not held by a hand)
+    back = t >= END + 0.5
+    assert _tracking(rows)[back].max() < _tracking(clean)[back].max() + 1e-3
+
+
+def test_a_stuck_count_shows_only_in_the_one_redundant_dof():
+    """Known gap, kept visible: the seven encoders over-determine the stylus's six DOF by
+    one, so a frozen count is seen only through the part of its error along that DOF.  A
+    frozen waist (A1, A4) shows within 14 ms of free motion; a frozen five-bar motor (A2,
+    A3, A5, A6) moves the estimate mostly in the unseen directions."""
+    p = scenarios.parameters("free-motion", duration=1.0)
+    p["faults"] = [parse_fault("encoder-stuck:A2@0.4-0.6")]
+    from twin.teleop.loop import TeleopLoop
+
+    cfg, script, push = scenarios.get("free-motion").build(p)
+    loop = TeleopLoop(cfg, script, push)
+    loop.inject("encoder-stuck", 0.4, 0.6, channel="A2")
+    for _ in range(20):
+        loop.run(50)
+    (f,) = loop.fault_report()
+    if f["detected_at"] is None:
+        pytest.xfail("a stuck A2 is not seen by the closure residual (docs/teleop.md)")
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("encoder-stuck:A9@0.1-0.2", "channel 'A9' is not a motor"),
+    ("ft-nan:A1@0.1-0.2", "ft-nan has no channel"),
+    ("encoder-jump:A1@0.1-0.2", "encoder-jump needs =COUNTS"),
+    ("encoder-jump:A1=0.5@0.1-0.2", "encoder-jump needs =COUNTS"),
+    ("ft-nan=3@0.1-0.2", "ft-nan takes no value"),
+    ("ft-nan@0.2-0.1", "start 0.2 must be before end 0.1"),
+    ("ft-nan@x-0.1", "START-END must be two times"),
+    ("warp-drive@0.1-0.2", "kind 'warp-drive' is unknown"),
+    ("encoder-nan:@0.1-0.2", "CHANNEL after ':' is empty"),
+    ("ft-nan", "expected KIND[:CHANNEL][=VALUE]@START-END"),
+])
+def test_bad_fault_specs_are_one_line_errors(spec, message):
+    with pytest.raises(ParamError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        parse_fault(spec)
+
+
+def test_fault_specs_parse_to_the_loop_s_faults():
+    assert parse_fault("encoder-jump:A3=500@0.2-0.21") == {
+        "kind": "encoder-jump", "channel": "A3", "start": 0.2, "end": 0.21, "value": 500}
+    assert parse_fault("ft-dropout@1-1.5")["channel"] is None
+    assert parse_fault("drive-fail@0-1")["channel"] is None  # all seven
+
+
+def test_a_scenario_file_s_faults_table():
+    from twin.scenarios.faults import faults_from_table
+
+    table = [{"kind": "encoder-stuck", "channel": "A2", "start": 0.2, "end": 0.4},
+             {"kind": "ft-dropout", "start": 1, "end": 1.5}]
+    assert faults_from_table(table, "x.toml") == [
+        {"kind": "encoder-stuck", "channel": "A2", "start": 0.2, "end": 0.4, "value": None},
+        {"kind": "ft-dropout", "channel": None, "start": 1.0, "end": 1.5, "value": None}]
+    with pytest.raises(ParamError, match=r"x.toml: faults\[0\]: unknown keys \['when'\]"):
+        faults_from_table([{"kind": "ft-nan", "start": 0, "end": 1, "when": 2}], "x.toml")
+    with pytest.raises(ParamError, match=r"faults\[0\]: missing key 'end'"):
+        faults_from_table([{"kind": "ft-nan", "start": 0}], "x.toml")
+    with pytest.raises(ParamError, match="array of tables"):
+        faults_from_table({"kind": "ft-nan"}, "x.toml")
