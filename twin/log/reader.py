@@ -16,7 +16,9 @@ returns instead what is intact before the damage, with ``Run.corrupt`` saying wh
 from __future__ import annotations
 
 import math
+import os
 import struct
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -99,7 +101,7 @@ class Run:
         size, intact: bytes in the file, and from its start read as valid records.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path) -> None:
         self.path = path
         self.library = ""
         self.metadata: dict[str, dict[str, Any]] = {}
@@ -201,7 +203,8 @@ class Run:
         of = f" of {_num(t_exp)} s" if t_exp is not None else ""
         return f"log ends at t = {_num(t_end)} s{of}: {what}"
 
-    def require(self, topics=(), metadata=(), command: str = "") -> None:
+    def require(self, topics: Iterable[str] = (), metadata: Iterable[str] = (),
+                command: str = "") -> None:
         """Raise :class:`LogMissingError` (a LogError) naming, in one line, every topic (of
         ``topics``) and metadata record or ``record.key`` (of ``metadata``) the log lacks;
         ``command`` names who needs them."""
@@ -288,7 +291,8 @@ class Run:
         return [m for msgs in s.messages.values() for m in msgs]
 
 
-def read_run(path, topics=None, *, salvage: bool = False) -> Run:
+def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
+             salvage: bool = False) -> Run:
     """Read a run log written by ``RunLogger`` (log format 2), finished, killed or cut.
 
     Args:

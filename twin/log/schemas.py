@@ -13,6 +13,9 @@ import json
 from types import MappingProxyType
 from typing import Any
 
+#: A JSON value (what a metadata record's value is).
+Json = dict[str, "Json"] | list["Json"] | str | int | float | bool | None
+
 __all__ = ["LOG_FORMAT", "LEVELS", "FOXGLOVE_LOG_LEVELS", "TICKS_TOPIC", "TICKS_ENCODING",
            "EVENTS_TOPIC", "TF_TOPIC", "LogFormatError", "LogValidationError",
            "encode_metadata", "encode_metadata_value", "decode_metadata_value"]
@@ -67,14 +70,14 @@ def _parses(text: str) -> bool:
     return True
 
 
-def encode_metadata_value(value: Any) -> str:
+def encode_metadata_value(value: Json) -> str:
     """The MCAP metadata string for ``value`` (see the rule above)."""
     if isinstance(value, str) and not _parses(value):
         return value
     return json.dumps(value, separators=(",", ":"), default=_json_default)
 
 
-def decode_metadata_value(text: str) -> Any:
+def decode_metadata_value(text: str) -> Json:
     """Inverse of :func:`encode_metadata_value`."""
     try:
         return json.loads(text)

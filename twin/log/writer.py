@@ -31,6 +31,7 @@ import threading
 import time
 import warnings
 from collections import deque
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -147,15 +148,15 @@ class RunLogger:
         metadata: dict | None = None,
         *,
         layout: TickLayout = TELEOP_LAYOUT,
-        static_frames=(),
-        tf_frames=(),
+        static_frames: Sequence[tuple[str, str, Sequence[float], Sequence[float]]] = (),
+        tf_frames: Sequence[tuple[str, str, str]] = (),
         foxglove_rate: float | None = 100.0,
-        foxglove_topics=None,
+        foxglove_topics: Sequence[str] | None = None,
         max_block: float = 0.1,
         compression_level: int = 3,
         search_every: int = 4,
         handle_signals: bool = True,
-    ):
+    ) -> None:
         if foxglove_rate is not None and not (foxglove_rate >= 0 and math.isfinite(foxglove_rate)):
             raise ValueError(f"foxglove_rate: expected a rate >= 0 (1/s) or None, got "
                              f"{foxglove_rate!r}")
@@ -269,7 +270,8 @@ class RunLogger:
 
     # ------------------------------------------------------------------ the hot path
 
-    def write_block(self, rows: np.ndarray, events=()) -> None:
+    def write_block(self, rows: np.ndarray,
+                    events: Iterable[tuple[float, str, str]] = ()) -> None:
         """Hand over a block of rows (and the events of those ticks) to the writer thread.
 
         Args:

@@ -43,7 +43,7 @@ from twin.log.ticks import TELEOP_LAYOUT
 from twin.scenarios.faults import FAULT_KINDS as _TAKES_CHANNEL
 from twin.sim._mjc import MJ
 from twin.sim.gravity import MasterGravity, SlaveGravity
-from twin.sim.operator import Grip, Operator
+from twin.sim.operator import Grip, Operator, Script
 from twin.sim.scene import Scene, TableSpec
 
 from . import kernel as K
@@ -137,7 +137,8 @@ class TeleopLoop:
         push: an external push on the slave's tool, or None.
     """
 
-    def __init__(self, cfg: LoopConfig, script=None, push: Push | None = None):
+    def __init__(self, cfg: LoopConfig, script: Script | None = None,
+                 push: Push | None = None) -> None:
         self.cfg = cfg
         self.scene = Scene.load(cfg.table, hand_mass=cfg.grip.hand_mass if script else 0.0)
         self.model, self.data = self.scene.model, self.scene.data
