@@ -288,8 +288,12 @@ def test_signal_during_start_up(sig, code, words, tmp_path):
 def test_sigterm_mid_run_summary_and_log_agree(tmp_path):
     from twin._jit import cache_is_warm
 
-    if not cache_is_warm():
-        pytest.skip("the loop's kernels are not compiled yet (minutes): covered by the lead's run")
+    if not cache_is_warm():  # compile here (minutes, once), so the signal lands mid-run
+        from twin import scenarios
+        from twin.teleop.loop import TeleopLoop
+
+        cfg, script, push = scenarios.get("idle").build(scenarios.parameters("idle"))
+        TeleopLoop(cfg, script, push).run(1)
     from twin.log import read_run
 
     out = tmp_path / "r"
