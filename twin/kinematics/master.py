@@ -26,6 +26,7 @@ component-wise float code the kernels replaced (commit 563e1c4) bit for bit
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import numpy as np
@@ -388,8 +389,7 @@ def home_reach_criterion(master: HapticMaster, reach: float, tilt: float = np.ra
     home at ``reach``; the home reach of each configuration maximises this (NaN counts as
     0).  The wrist margins depend on the orientation, hardly on the reach, so they are
     checked separately (``wrist_distance``)."""
-    trial = HapticMaster.__new__(HapticMaster)
-    trial.__dict__.update(master.__dict__)
+    trial = copy.copy(master)  # the same device with only its home reach changed
     trial.home_reach = float(reach)
     q = trial.inverse(trial.dexterous_box(n=n, tilt=tilt))
     d = trial.fivebar_distance(np.where(np.isfinite(q), q, 0.0))

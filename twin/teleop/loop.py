@@ -59,6 +59,7 @@ SPEED_EVENT_TICKS = 20
 
 #: Ticks per block: the log's unit of loss (a killed run loses at most two blocks, 100 ms).
 BLOCK_TICKS = 50
+NOISE_ROWS = 20 * BLOCK_TICKS  # F/T noise rows drawn at once
 
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
@@ -346,10 +347,11 @@ class TeleopLoop:
         left = self._noise[cur:]
         if len(left) >= n:
             return
+        # drawn 20 blocks at a time: the generator yields the same stream in any chunks
         if self._noisy:
-            new = self.rng.standard_normal((BLOCK_TICKS, 6))
+            new = self.rng.standard_normal((NOISE_ROWS, 6))
         else:
-            new = np.zeros((BLOCK_TICKS, 6))
+            new = np.zeros((NOISE_ROWS, 6))
         self._noise = np.ascontiguousarray(np.concatenate([left, new]))
         self._ls[K.LS_NOISE_CURSOR] = 0.0
 
