@@ -2,7 +2,8 @@
 
 A benchmark, not a test: it measures and prints, it never asserts.  The full Table 3.1 grid
 (299,475 designs, 0.5 cm) is culled on both workspaces of ``twin.design.table31`` with both
-bound updates ((2.16), (2.21)) and both point orders, then verified exhaustively.
+bound updates ((2.16), (2.21)) and both point orders, and with ``--bound tight``
+(``twin.design.tight``), then verified exhaustively.
 
     PYTHONPATH=. python benchmarks/design.py [--json FILE] [--no-exhaustive]
         [--resolution-study] [--workspace-scan]
@@ -26,7 +27,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from twin.design import culling, planar, table31  # noqa: E402
+from twin.design import culling, planar, table31, tight  # noqa: E402
 
 
 def cm(d):
@@ -46,6 +47,15 @@ def bench_workspace(name, grid, exhaustive=True):
             rows.append(dict(bound=bound, order=order, seconds=best.seconds,
                              evaluations=best.evaluations, iterations=best.iterations,
                              optimum=grid.as_dict(best.index), gii=best.gii))
+    best = None
+    for _ in range(3):
+        t = tight.cull_tight(prob)
+        best = t if best is None or t.seconds < best.seconds else best
+    rows.append(dict(bound="tight", order="-", seconds=best.seconds,
+                     evaluations=best.evaluations, iterations=best.iterations,
+                     optimum=grid.as_dict(best.index), gii=best.gii,
+                     box=best.box_evaluations, point=best.point_evaluations,
+                     arm=best.arm_evaluations, survivors=best.survivors))
     out = dict(workspace=name, points=len(W), designs=grid.size, culling=rows)
     if exhaustive:
         ex = culling.exhaustive(prob)
@@ -109,6 +119,10 @@ def main():
             print(f"  culling bound ({r['bound']}) {r['order']:9s}: {r['seconds']:7.3f} s, "
                   f"{r['evaluations']:>9d} evaluations, {r['iterations']:3d} iterations, "
                   f"optimum {cm(r['optimum'])} cm GII {r['gii']:.6f}{extra}")
+            if r["bound"] == "tight":
+                print(f"    tight: {r['box']} box + {r['point']} point evaluations, "
+                      f"{r['arm']} arm tabulations, {r['survivors']} designs to the final "
+                      f"culling")
         if "exhaustive" in b:
             e = b["exhaustive"]
             print(f"  exhaustive:                   {e['seconds']:7.3f} s, "

@@ -55,7 +55,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="W: path (§2.2.2: y = 10 cm, |x| <= 5 cm) or dexterous (Table 4.2 box)")
     o.add_argument("--resolution", help="grid step in m (default: the preset's)")
     o.add_argument("--workspace-step", default="0.005", help="sampling of W in m (0.005)")
-    o.add_argument("--bound", default="2.21", help="bound update: 2.21 (default) or 2.16")
+    o.add_argument("--bound", default="2.21",
+                   help="bound: 2.21 (default), 2.16, or tight (box bounds then culling, "
+                        "docs/design.md section 2; reports (2.21)'s count beside it)")
     o.add_argument("--include-waist", action="store_true",
                    help="3-DOF design matrix (adds the waist's singular value)")
     o.add_argument("--no-verify", action="store_true", help="skip the exhaustive search")
@@ -187,12 +189,12 @@ def _remove_unreadable_png(p: Path, remove_broken) -> None:
 # -- sub-commands ---------------------------------------------------------------------------
 def _optimize(args):
     from . import plots, table31
-    from .culling import BOUNDS
+    from .culling import CLI_BOUNDS
     from .planar import table_3_1_grid
 
     preset = _choice("--preset", args.preset, tuple(table31.PRESETS))
     wname = _choice("--workspace", args.workspace, table31.WORKSPACES)
-    bound = _choice("--bound", args.bound, BOUNDS)
+    bound = _choice("--bound", args.bound, CLI_BOUNDS)
     step, scale = table31.PRESETS[preset]
     if args.resolution is not None:
         step = _number("--resolution", args.resolution, positive=True)
@@ -221,6 +223,12 @@ def _optimize(args):
     ev = rep["evaluations"]
     print(f"culling: {ev['culling']} singular-value evaluations, {rep['iterations']} "
           f"iterations, {rep['seconds']['culling']:.2f} s")
+    if bound == "tight":
+        sec = rep["seconds"]
+        print(f"evaluations side by side: tight {ev['culling']} ({ev['box']} box + "
+              f"{ev['point']} point; {ev['arm']} arm tabulations), (2.21) {ev['2.21']}"
+              + (f", exhaustive {ev['exhaustive']}" if "exhaustive" in rep else "")
+              + f"; {sec['culling']:.2f} s vs {sec['2.21']:.2f} s")
     if "exhaustive" in rep:
         ex = rep["exhaustive"]
         print(f"exhaustive: GII {ex['gii']:.6f}, equal to culling: {ex['equal']}; "

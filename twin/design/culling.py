@@ -48,6 +48,8 @@ from twin.kinematics._types import ArrayLike, FloatArray, IntArray
 from .gii import gii_from_extremes, sv_extremes
 
 BOUNDS = ("2.21", "2.16")
+#: --bound choices of ``twin design optimize``: the thesis's two and ours (``tight``).
+CLI_BOUNDS = BOUNDS + ("tight",)
 ORDERS = ("min-first", "max-first")
 
 
@@ -126,7 +128,8 @@ def _at_point(problem, designs, x, chunk):
 
 
 def cull(problem: DesignProblem, *, start: int | None = None, bound: str = "2.21",
-         order: str = "min-first", chunk: int = 1 << 20) -> CullingResult:
+         order: str = "min-first", chunk: int = 1 << 20, designs: ArrayLike | None = None,
+         incumbent: tuple[int, float, int, int] | None = None) -> CullingResult:
     """Global GII optimum of ``problem`` by culling (2.11)-(2.20), bounds (2.16) or (2.21).
 
     Args:
@@ -137,6 +140,12 @@ def cull(problem: DesignProblem, *, start: int | None = None, bound: str = "2.21
             "2.16" (sigma_min at x_lo, sigma_max at x_hi only).
         order: "min-first" (broadcast x_lo, cull, then x_hi) or "max-first".
         chunk: designs evaluated per vectorised call when broadcasting a point (memory).
+        designs: cull only these design indices (default all); the others are taken as
+            already excluded (``tight.cull_tight`` passes the survivors of its box bound).
+        incumbent: ``(index, gii, x_lo, x_hi)`` of a design already evaluated at every
+            point (by the caller, who counts those evaluations): it is the first
+            ``p_hat``, and its ``x_lo``, ``x_hi`` are broadcast first instead of a start
+            candidate's.  ``start`` is then ignored.
 
     Returns:
         ``CullingResult``.
@@ -147,44 +156,59 @@ def cull(problem: DesignProblem, *, start: int | None = None, bound: str = "2.21
     if order not in ORDERS:
         raise ValueError(f"order: {order!r} is not valid; choose one of {list(ORDERS)}")
     n, N = int(problem.n_designs), int(problem.n_points)
-    if start is None:
-        start = n // 2
-    if not 0 <= int(start) < n:
-        raise ValueError(f"start: design index {start} outside [0, {n})")
     t0 = time.perf_counter()
-    all_points = np.arange(N)
     # Survivors not yet fully evaluated, with their bounds (2.12): Sigma_lo = inf, Sigma_hi = 0.
-    S = np.arange(n)
-    S_lo = np.full(n, np.inf)
-    S_hi = np.zeros(n)
+    S = np.arange(n) if designs is None else np.unique(np.asarray(designs, dtype=np.int64))
+    if S.size and not (0 <= S[0] and S[-1] < n):
+        raise ValueError(f"designs: indices outside [0, {n})")
+    s_hat, p_hat = 0.0, n  # (2.11); p_hat = n: "no incumbent" loses every index tie
+    cand = pos = -1
+    if incumbent is not None:
+        p_hat, s_hat = int(incumbent[0]), float(incumbent[1])
+        S = S[S != p_hat]
+    else:
+        if start is None:
+            start = n // 2 if designs is None else int(S[S.size // 2]) if S.size else 0
+        if not 0 <= int(start) < n:
+            raise ValueError(f"start: design index {start} outside [0, {n})")
+        cand = int(start)
+        if designs is not None and cand not in S:
+            raise ValueError(f"start: design {cand} is not among the designs")
+        pos = int(np.searchsorted(S, cand))  # position of the candidate in S
+    all_points = np.arange(N)
+    S_lo = np.full(S.size, np.inf)
+    S_hi = np.zeros(S.size)
     used_lo = np.zeros(N, dtype=bool)  # points whose sigma_min every survivor has seen
     used_hi = np.zeros(N, dtype=bool)  # ... whose sigma_max
-    s_hat, p_hat = 0.0, n  # (2.11); p_hat = n: "no incumbent" loses every index tie
     evaluations = 0
     history = []
-    cand = int(start)
-    pos = cand  # position of the candidate in S (S is still arange(n))
     while True:
-        # (2.14): the candidate at every point not already folded into its bounds.
-        need = ~(used_lo & used_hi)
-        pts = all_points[need]
-        lo_c, hi_c = S_lo[pos], S_hi[pos]
-        x_lo = x_hi = -1
-        if pts.size:
-            smin, smax = problem.extremes(np.full(pts.size, cand), pts)
-            evaluations += pts.size
-            k_lo, k_hi = int(np.argmin(smin)), int(np.argmax(smax))
-            if smin[k_lo] < lo_c:
-                lo_c, x_lo = smin[k_lo], int(pts[k_lo])
-            if smax[k_hi] > hi_c:
-                hi_c, x_hi = smax[k_hi], int(pts[k_hi])
-        g = float(gii_from_extremes(np.array([lo_c]), np.array([hi_c])))
-        # (2.15): new incumbent?
-        if g > s_hat or (g == s_hat and cand < p_hat):
-            s_hat, p_hat = g, cand
-        keep = np.ones(S.size, dtype=bool)
-        keep[pos] = False  # fully evaluated: out of the candidate pool
-        S, S_lo, S_hi = S[keep], S_lo[keep], S_hi[keep]
+        if cand < 0:  # the caller's incumbent, evaluated everywhere already
+            g, x_lo, x_hi, cand = s_hat, int(incumbent[2]), int(incumbent[3]), p_hat
+            if S.size == 0:
+                history.append((cand, g, s_hat, 0))
+                break
+        else:
+            # (2.14): the candidate at every point not already folded into its bounds.
+            need = ~(used_lo & used_hi)
+            pts = all_points[need]
+            lo_c, hi_c = S_lo[pos], S_hi[pos]
+            x_lo = x_hi = -1
+            if pts.size:
+                smin, smax = problem.extremes(np.full(pts.size, cand), pts)
+                evaluations += pts.size
+                k_lo, k_hi = int(np.argmin(smin)), int(np.argmax(smax))
+                if smin[k_lo] < lo_c:
+                    lo_c, x_lo = smin[k_lo], int(pts[k_lo])
+                if smax[k_hi] > hi_c:
+                    hi_c, x_hi = smax[k_hi], int(pts[k_hi])
+            g = float(gii_from_extremes(np.array([lo_c]), np.array([hi_c])))
+            # (2.15): new incumbent?
+            if g > s_hat or (g == s_hat and cand < p_hat):
+                s_hat, p_hat = g, cand
+            keep = np.ones(S.size, dtype=bool)
+            keep[pos] = False  # fully evaluated: out of the candidate pool
+            S, S_lo, S_hi = S[keep], S_lo[keep], S_hi[keep]
         # (2.17) with the new s_hat
         alive = _beats(_ratio(S_lo, S_hi), S, s_hat, p_hat)
         S, S_lo, S_hi = S[alive], S_lo[alive], S_hi[alive]

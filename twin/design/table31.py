@@ -83,11 +83,22 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
         include_waist: bool = False, bound: str = "2.21", verify: bool = True,
         start: int | None = None) -> dict[str, Any]:
     """Cull (and optionally verify exhaustively) on ``grid`` (default Table 3.1) and ``W``
-    (default "path"); returns the JSON-able report of ``twin design optimize``."""
+    (default "path"); returns the JSON-able report of ``twin design optimize``.
+
+    ``bound="tight"`` runs ``tight.cull_tight`` and, side by side, the (2.21) culling:
+    ``evaluations`` then holds ``culling`` (tight: box + point evaluations), ``2.21``,
+    ``box``, ``point`` and ``arm`` (arm tabulations, no singular values)."""
     grid = table_3_1_grid() if grid is None else grid
     W = path_workspace() if W is None else np.asarray(W, dtype=np.float64)
     prob = PlanarFiveBarProblem(grid, W, include_waist=include_waist)
-    res = culling.cull(prob, bound=bound, start=start)
+    tight_res = None
+    if bound == "tight":
+        from .tight import cull_tight
+
+        tight_res = cull_tight(prob)
+        res = culling.cull(prob, start=start)  # the thesis's (2.21), side by side
+    else:
+        res = culling.cull(prob, bound=bound, start=start)
     out = dict(
         optimum=grid.as_dict(res.index),
         gii=res.gii,
@@ -103,6 +114,19 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
         history=[dict(candidate=grid.as_dict(c), gii=g, incumbent_gii=s, survivors=k)
                  for c, g, s, k in res.history],
     )
+    if tight_res is not None:
+        t = tight_res
+        if t.index != res.index or t.gii != res.gii:  # both exact: cannot differ
+            raise RuntimeError(f"tight bound optimum {t.index} (GII {t.gii!r}) differs from "
+                               f"the (2.21) culling's {res.index} (GII {res.gii!r})")
+        out["evaluations"] = {"culling": t.evaluations, "2.21": res.evaluations,
+                              "box": t.box_evaluations, "point": t.point_evaluations,
+                              "arm": t.arm_evaluations}
+        out["seconds"] = {"culling": t.seconds, "2.21": res.seconds}
+        out["iterations"] = t.iterations
+        out["tight"] = dict(survivors=t.survivors, iterations=t.iterations,
+                            levels=[dict(block=b, boxes=nb, kept=k, incumbent_gii=s)
+                                    for b, nb, k, s in t.levels])
     thesis = None
     try:
         thesis = grid.index_of(THESIS_OPTIMUM)
@@ -123,7 +147,9 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
                                  equal=bool(ex.index == res.index),
                                  reachable_designs=int(np.count_nonzero(ex.all_gii > 0)))
         out["evaluations"]["exhaustive"] = ex.evaluations
-        out["evaluations"]["ratio"] = ex.evaluations / res.evaluations
+        out["evaluations"]["ratio"] = ex.evaluations / out["evaluations"]["culling"]
+        if tight_res is not None:
+            out["evaluations"]["ratio_2.21"] = ex.evaluations / res.evaluations
         out["seconds"]["exhaustive"] = ex.seconds
         # Designs within one part in 1e12 of the optimum (families that tie analytically).
         out["exhaustive"]["near_ties"] = int(np.count_nonzero(
