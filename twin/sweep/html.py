@@ -19,7 +19,8 @@ MAX_LINES = 8
 
 
 def _num(v) -> float | None:
-    if isinstance(v, bool) or not isinstance(v, int | float):
+    """A plottable number: ints, finite floats, bools as 0 and 1; else None."""
+    if not isinstance(v, int | float):
         return None
     return float(v) if math.isfinite(v) else None
 
@@ -70,7 +71,7 @@ def _plot(spec: Spec, stats: list[dict], metric: str, key: str) -> bytes:
 
     others = [k for k in spec.swept if k != key]
     xs = sorted({s["point"][key] for s in stats}, key=lambda v: (str(type(v)), v))
-    numeric = all(_num(x) is not None for x in xs)
+    numeric = all(_num(x) is not None and not isinstance(x, bool) for x in xs)
     pos = (lambda v: float(v)) if numeric else (lambda v: xs.index(v))
     lines: dict[tuple, list[dict]] = defaultdict(list)
     for s in stats:

@@ -233,7 +233,7 @@ def _connect(address: str | None, workers: int | None):
         n = min(workers, cpus) if workers else cpus
     elif address is None:
         n = workers or os.cpu_count() or 1
-        ray.init(num_cpus=n, _node_ip_address="127.0.0.1", **opts)
+        ray.init(address="local", num_cpus=n, _node_ip_address="127.0.0.1", **opts)
         started = True
     else:
         try:
