@@ -116,6 +116,9 @@ def _parser():
 
     add_design(sub)
     add_log(sub)
+    from .sweep.cli import add_parser as add_sweep
+
+    add_sweep(sub)
     add_report(sub)
     add_render(sub)
     r = sub.add_parser("run", help="run a scenario headless and log it to MCAP")
@@ -290,6 +293,10 @@ def _dispatch(argv) -> int:
         from .report.cli import run as report_run
 
         return report_run(args)
+    if args.command == "sweep":
+        from .sweep.cli import run as sweep_run
+
+        return sweep_run(args)
     if args.command == "log":
         from .log.cli import run as log_run
 
