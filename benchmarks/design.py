@@ -6,13 +6,14 @@ bound updates ((2.16), (2.21)) and both point orders, and with ``--bound tight``
 (``twin.design.tight``), then verified exhaustively.
 
     PYTHONPATH=. python benchmarks/design.py [--json FILE] [--no-exhaustive]
-        [--resolution-study] [--workspace-scan]
+        [--resolution-study] [--workspace-scan] [--master]
 
 ``--resolution-study`` reruns the culling at 1 cm and 0.25 cm (7.8 M designs, ~1 GB) to
 check the thesis's remark that l1 shrinks at another resolution.  ``--workspace-scan``
 culls the grid for 2,835 rectangular workspaces (x in [-hx, hx], y in [y0 - hy, y0 + hy],
 y0 6-16 cm, hx 0-7 cm, hy 0-4 cm, 0.5 cm steps, 11 x 7 samples each) and lists those whose
-optimum is nearest Table 3.1's (a few minutes).
+optimum is nearest Table 3.1's (a few minutes).  ``--master`` times ``twin design optimize
+--device master`` (``twin.design.master.optimise``).
 """
 
 import os
@@ -106,6 +107,7 @@ def main():
     ap.add_argument("--no-exhaustive", action="store_true")
     ap.add_argument("--resolution-study", action="store_true")
     ap.add_argument("--workspace-scan", action="store_true")
+    ap.add_argument("--master", action="store_true")
     a = ap.parse_args()
     grid = planar.table_3_1_grid()
     res = dict(machine=platform.platform(), python=platform.python_version(),
@@ -144,6 +146,20 @@ def main():
             v = ", ".join(f"{100 * x:.1f}" for x in r["optimum"])
             print(f"  y0 {100 * r['y0']:.1f} hx {100 * r['hx']:.1f} hy {100 * r['hy']:.1f} cm: "
                   f"({v}) GII {r['gii']:.3f}")
+    if a.master:
+        from twin.design import master
+
+        t0 = time.perf_counter()
+        rep = master.optimise()
+        wall = time.perf_counter() - t0
+        res["master"] = dict(wall=wall, optimum=rep["optimum"], gii=rep["gii"],
+                             prototype=rep["prototype"], evaluations=rep["evaluations"],
+                             stages=rep["stages"])
+        ev = rep["evaluations"]
+        print(f"master: {wall:.1f} s (search {rep['seconds']:.1f} s), {ev['culling']} "
+              f"evaluations vs {ev['exhaustive']} exhaustive "
+              f"({ev['exhaustive'] / ev['culling']:.0f}x); GII {rep['gii']:.4f}, prototype "
+              f"{rep['prototype']['gii']:.4f}")
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
             json.dump(res, fh, indent=1)

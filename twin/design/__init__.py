@@ -4,7 +4,9 @@ envelope (§3.12) and a device datasheet.  See docs/design.md.
 
 Modules: ``gii`` (GII, singular values, normalisation), ``grid`` (parameter spaces),
 ``planar`` (the five-bar's design matrix over designs x points), ``culling`` (culling and
-exhaustive search), ``table31`` (the Table 3.1 study), ``ellipses`` (§2.2.2),
+exhaustive search), ``tight`` (``--bound tight``: box bounds, then culling), ``table31``
+(the Table 3.1 study), ``master`` (the whole 6-DOF master as a design problem),
+``ellipses`` (§2.2.2),
 ``workspace`` (§3.12), ``datasheet``, ``plots``, ``cli``.  The GII itself is
 ``twin.design.gii.gii`` (the name ``gii`` here is the module).
 """

@@ -61,6 +61,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     o.add_argument("--include-waist", action="store_true",
                    help="3-DOF design matrix (adds the waist's singular value)")
     o.add_argument("--no-verify", action="store_true", help="skip the exhaustive search")
+    o.add_argument("--device", default="five-bar",
+                   help="five-bar (Table 3.1's study, default) or master (the whole 6-DOF "
+                        "master: lengths l1..l7 and reach over the dexterous box, "
+                        "docs/design.md section 8; ignores the five-bar options)")
     common(o)
 
     e = sub.add_parser("ellipses", help="§2.2.2 torque ellipses, GII circles, K vs GII")
@@ -192,6 +196,9 @@ def _optimize(args):
     from .culling import CLI_BOUNDS
     from .planar import table_3_1_grid
 
+    device = _choice("--device", getattr(args, "device", "five-bar"), ("five-bar", "master"))
+    if device == "master":
+        return _optimize_master(args)
     preset = _choice("--preset", args.preset, tuple(table31.PRESETS))
     wname = _choice("--workspace", args.workspace, table31.WORKSPACES)
     bound = _choice("--bound", args.bound, CLI_BOUNDS)
@@ -239,6 +246,39 @@ def _optimize(args):
     print(f"Table 3.1 optimum (1.5, 7.5, 9, 9, 7.5) cm: GII {th['gii']:.6f} on this W{rank}; "
           f"the prototype's (2.4, 17, 23, 23, 17) cm: GII {rep['prototype']['gii']:.6f}")
     _emit(args, rep, plots.optimize)
+
+
+def _optimize_master(args):
+    from . import master
+
+    if args.out is not None:
+        raise UsageError("argument --out: no figures for --device master (use --json)")
+    _check_outputs(args)
+    rep = master.optimise()
+    mm = " ".join(f"{k}={1000 * v:.0f}" for k, v in rep["optimum"].items())
+    pm = " ".join(f"{k}={1000 * v:.0f}" for k, v in rep["prototype"]["lengths"].items())
+    ev = rep["evaluations"]
+    print(f"optimum (mm): {mm}  GII {rep['gii']:.4f}")
+    print(f"prototype (mm): {pm}  GII {rep['prototype']['gii']:.4f}")
+    print(f"culling (2.21): {ev['culling']} evaluations (exhaustive {ev['exhaustive']}, "
+          f"{ev['exhaustive'] / ev['culling']:.0f}x), {rep['seconds']:.1f} s")
+    print(f"{'':24s} {'optimum':>10s} {'prototype':>10s}")
+    so, sp = rep["datasheet"]["optimum"], rep["datasheet"]["prototype"]
+    for label, f in (("force, drives (N)", lambda d: d["drives"]["force"]),
+                     ("force, peak (N)", lambda d: d["peak"]["force"]),
+                     ("moment perp., drives", lambda d: 1000 * d["drives"]["torque_transverse"]),
+                     ("moment axial, drives", lambda d: 1000 * d["drives"]["torque"]),
+                     ("resolution (mm)", lambda d: 1000 * d["resolution"]["position"]),
+                     ("resolution (deg)", lambda d: math.degrees(d["resolution"]["orientation"])),
+                     ("GII (625 poses)", lambda d: d["gii"])):
+        print(f"{label:24s} {f(so):10.4g} {f(sp):10.4g}")
+    bs = rep["box_scale"]
+    print(f"{'box scale':24s} {bs['optimum']:10.4g} {bs['prototype']:10.4g}")
+    print("(moments in mN m)")
+    for r in rep["rows"]:
+        t = "-" if r["torque"] is None else f"{1000 * r['torque']:.3g}"
+        print(f"  {r['device']:32s} {r['force']:8.3g} N {t:>8s} mN m  {r['source']}")
+    _emit(args, rep, lambda report, out: [])
 
 
 def _lengths(text):
