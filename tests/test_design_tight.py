@@ -127,6 +127,11 @@ def test_run_reports_both_bounds_side_by_side():
     assert ev["culling"] == ev["box"] + ev["point"]
     assert ev["exhaustive"] == g.size * 11 and ev["2.21"] > 0 and ev["arm"] > 0
     assert ev["ratio"] == ev["exhaustive"] / ev["culling"]
+    # with the thesis's bound, the tight count is reported beside it
+    rep = table31.run(g, table31.path_workspace(0.01))
+    ev = rep["evaluations"]
+    assert ev["tight"] < ev["culling"] < ev["exhaustive"]
+    assert ev["ratio_tight"] == ev["exhaustive"] / ev["tight"]
 
 
 def test_tight_rejects_other_problems():

@@ -230,6 +230,10 @@ def _optimize(args):
     ev = rep["evaluations"]
     print(f"culling: {ev['culling']} singular-value evaluations, {rep['iterations']} "
           f"iterations, {rep['seconds']['culling']:.2f} s")
+    if bound != "tight":
+        print(f"evaluations side by side: ({bound}) {ev['culling']}, tight {ev['tight']}"
+              + (f", exhaustive {ev['exhaustive']} ({ev['ratio']:.1f}x and "
+                 f"{ev['ratio_tight']:.1f}x)" if "exhaustive" in rep else ""))
     if bound == "tight":
         sec = rep["seconds"]
         print(f"evaluations side by side: tight {ev['culling']} ({ev['box']} box + "

@@ -87,7 +87,8 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
 
     ``bound="tight"`` runs ``tight.cull_tight`` and, side by side, the (2.21) culling:
     ``evaluations`` then holds ``culling`` (tight: box + point evaluations), ``2.21``,
-    ``box``, ``point`` and ``arm`` (arm tabulations, no singular values)."""
+    ``box``, ``point`` and ``arm`` (arm tabulations, no singular values).  With the thesis's
+    bounds the tight search runs beside it and ``evaluations["tight"]`` holds its count."""
     grid = table_3_1_grid() if grid is None else grid
     W = path_workspace() if W is None else np.asarray(W, dtype=np.float64)
     prob = PlanarFiveBarProblem(grid, W, include_waist=include_waist)
@@ -99,6 +100,9 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
         res = culling.cull(prob, start=start)  # the thesis's (2.21), side by side
     else:
         res = culling.cull(prob, bound=bound, start=start)
+        from .tight import cull_tight
+
+        side = cull_tight(prob)  # ours, side by side (its optimum is the same: tests)
     out = dict(
         optimum=grid.as_dict(res.index),
         gii=res.gii,
@@ -114,7 +118,13 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
         history=[dict(candidate=grid.as_dict(c), gii=g, incumbent_gii=s, survivors=k)
                  for c, g, s, k in res.history],
     )
-    if tight_res is not None:
+    if tight_res is None:
+        if side.index != res.index or side.gii != res.gii:  # both exact: cannot differ
+            raise RuntimeError(f"tight bound optimum {side.index} differs from the culling's "
+                               f"{res.index}")
+        out["evaluations"]["tight"] = side.evaluations
+        out["seconds"]["tight"] = side.seconds
+    else:
         t = tight_res
         if t.index != res.index or t.gii != res.gii:  # both exact: cannot differ
             raise RuntimeError(f"tight bound optimum {t.index} (GII {t.gii!r}) differs from "
@@ -150,6 +160,8 @@ def run(grid: ParameterGrid | None = None, W: ArrayLike | None = None, *,
         out["evaluations"]["ratio"] = ex.evaluations / out["evaluations"]["culling"]
         if tight_res is not None:
             out["evaluations"]["ratio_2.21"] = ex.evaluations / res.evaluations
+        else:
+            out["evaluations"]["ratio_tight"] = ex.evaluations / side.evaluations
         out["seconds"]["exhaustive"] = ex.seconds
         # Designs within one part in 1e12 of the optimum (families that tie analytically).
         out["exhaustive"]["near_ties"] = int(np.count_nonzero(
