@@ -174,10 +174,13 @@ def _run(args, parser) -> int:
                      args.duration / RUN_REAL_TIME_FACTOR)
     params = scenarios.parameters(args.scenario, args.set, args.duration, args.seed)
     if args.fault:
-        from .scenarios.faults import check_count, parse_fault
+        from .scenarios.faults import parse_fault
 
-        params["faults"] = check_count(list(params.get("faults", []))
-                                       + [parse_fault(f) for f in args.fault])
+        params["faults"] = list(params.get("faults", [])) + [parse_fault(f) for f in args.fault]
+    if params.get("faults"):
+        from .scenarios.faults import check_count
+
+        check_count(params["faults"], float(params["duration"]))
     duration = float(params["duration"])
     check_budget("--duration", f"{duration:g} s simulated",
                  RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / RUN_REAL_TIME_FACTOR)

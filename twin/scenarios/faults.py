@@ -24,8 +24,9 @@ FAULT_KINDS: dict[str, bool] = {
 CHANNELS = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
 MAX_FAULTS = 8  # the loop's fault table
 
+_TIME = r"[0-9.]+(?:[eE][-+]?[0-9]+)?"
 _SPEC = re.compile(r"^(?P<kind>[a-z-]+)(?::(?P<ch>[^=@]*))?(?:=(?P<value>[^@]*))?"
-                   r"@(?P<start>[^-]+)-(?P<end>.+)$")
+                   rf"@(?P<start>{_TIME}|[^-]+)-(?P<end>.+)$")
 
 Fault = dict[str, Any]
 
@@ -48,6 +49,8 @@ def check_fault(kind: Any, channel: Any, start: Any, end: Any, value: Any = None
             raise ParamError(f"{where}: {name} must be a time >= 0 in s, got {v!r}")
     if not start < end:
         raise ParamError(f"{where}: start {start} must be before end {end}")
+    if start == 0:  # the detectors compare with the first reading, which must be good
+        raise ParamError(f"{where}: start must be after the first tick (> 0 s)")
     if kind == "encoder-jump":
         if isinstance(value, bool) or not isinstance(value, int | float) \
                 or not math.isfinite(value) or value != round(value) or value == 0 \
@@ -104,9 +107,14 @@ def faults_from_table(table: Any, source: str) -> list[Fault]:
     return out
 
 
-def check_count(faults: list[Fault]) -> list[Fault]:
+def check_count(faults: list[Fault], duration: float | None = None) -> list[Fault]:
+    """At most MAX_FAULTS faults, each starting within the run's ``duration`` (s)."""
     if len(faults) > MAX_FAULTS:
         raise ParamError(f"faults: at most {MAX_FAULTS} per run, got {len(faults)}")
+    for f in faults:
+        if duration is not None and f["start"] >= duration:
+            raise ParamError(f"fault {f['kind']}: starts at {f['start']:g} s, after the run's "
+                             f"{duration:g} s")
     return faults
 
 

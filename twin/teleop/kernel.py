@@ -62,7 +62,10 @@ LS_LAST_COUNTS = 18  # 7: the counts read last tick (NaN before the first)
 LS_LAST_FT = 25  # 6: the F/T reading delivered last tick
 LS_DETECTED = 31  # the fault code detected last tick (0: none), for the event's edge
 LS_DRIVE_BAD = 32  # 1 + the motor whose drive failed its current check this tick, else 0
-LS_SIZE = 33
+LS_JUMP = 33  # 7: counts each channel jumped by and has not jumped back (a latched glitch)
+LS_RETARE = 40  # an F/T fault hit the tare window: tare again once it is over
+LS_JUMP_AGE = 41  # 7: ticks a latched jump has been consistent with the other counts
+LS_SIZE = 48
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -85,6 +88,7 @@ EV_MUJOCO_WARNING = 10  # a: mjtWarning index, b: new count
 EV_ENCODER = 11  # a: kernel status (out of range / not finite)
 EV_FAULT_DETECTED = 12  # a: fault kind (FAULT_*), b: channel (-1: none or all)
 EV_WATCHDOG_FAULT = 13  # the watchdog tripped on a detected fault
+EV_RESIDUAL = 14  # the master's counts disagree (closure residual over its limit): rejected
 
 # -- faults: the kinds injected (rows of ``flt``) are also the kinds detected ---------------------
 FAULT_FT_NAN = 1  # the F/T sensor's raw sample is NaN
@@ -116,8 +120,24 @@ def _fault(flt, kind, t):
 
 
 @njit
-def _on_channel(flt, r, i):
-    return r >= 0 and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)
+def _active_on(flt, kind, t, i):
+    """Whether any active injected fault of ``kind`` covers motor channel ``i``."""
+    for r in range(flt.shape[0]):
+        if (flt[r, FLT_KIND] == kind and flt[r, FLT_START] <= t < flt[r, FLT_END]
+                and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)):
+            return True
+    return False
+
+
+@njit
+def _jump_on(flt, t, i):
+    """The counts every active ``encoder-jump`` adds on channel ``i``."""
+    s = 0.0
+    for r in range(flt.shape[0]):
+        if (flt[r, FLT_KIND] == FAULT_ENCODER_JUMP and flt[r, FLT_START] <= t < flt[r, FLT_END]
+                and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)):
+            s += flt[r, FLT_VALUE]
+    return s
 
 
 # -- slots of the tick record ``tk`` (float64) ---------------------------------------------------
@@ -138,7 +158,8 @@ TK_FT_FRESH = 63  # the F/T sample is new (its sequence number advanced)
 TK_FT_SAT = 64  # the F/T sample saturated
 TK_RESIDUAL_BAD = 65  # the master's closure residual exceeded its limit
 TK_RAISED = 66  # the teleoperation controller raised (no commands)
-TK_SIZE = 67
+TK_HELD = 67  # the master reading was rejected: torques off, the slave held
+TK_SIZE = 68
 
 # columns of the row
 _C_MJ = _L.column("/master/joint_state", "position")
@@ -220,19 +241,14 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     angles, counts = sc[0], sc[1]
     m_qpos, s_qpos, ft_adr = idx[0], idx[3], idx[6]
     tk[TK_T] = t
-    r_nan = _fault(flt, FAULT_ENCODER_NAN, t)
-    for i in range(7):
-        angles[i] = math.nan if _on_channel(flt, r_nan, i) else qpos[m_qpos[i]]
+    for i in range(7):  # a channel read as NaN fails the whole bank's read
+        angles[i] = math.nan if _active_on(flt, FAULT_ENCODER_NAN, t, i) else qpos[m_qpos[i]]
     status = encoder_read(enc_p, enc_s, angles, counts)
-    r_stuck = _fault(flt, FAULT_ENCODER_STUCK, t)
-    r_jump = _fault(flt, FAULT_ENCODER_JUMP, t)
     for i in range(7):
         c = float(counts[i]) if status >= 0 else math.nan
-        if _on_channel(flt, r_stuck, i):
-            c = ls[LS_LAST_COUNTS + i]
-        if _on_channel(flt, r_jump, i):
-            c += flt[r_jump, FLT_VALUE]
-        tk[TK_COUNTS + i] = c
+        if _active_on(flt, FAULT_ENCODER_STUCK, t, i):
+            c = ls[LS_LAST_COUNTS + i]  # the last count read (finite)
+        tk[TK_COUNTS + i] = c + _jump_on(flt, t, i)
     if status < 0 and ls[LS_ENCODER_ERROR] == 0.0:  # an event when the fault starts
         _event(ev, ls, t, EV_ENCODER, status, 0)
     ls[LS_ENCODER_ERROR] = 1.0 if status < 0 else 0.0
@@ -249,6 +265,12 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
         raw[:] = math.nan
     if _fault(flt, FAULT_FT_SATURATE, t) >= 0:
         raw[:] = 1e6  # far beyond any range: every axis clips
+        if ft_s[FT_LEFT] != 0.0:  # clipped samples in the tare window: tare again after
+            ls[LS_RETARE] = 1.0
+    elif ls[LS_RETARE] != 0.0 and _fault(flt, FAULT_FT_NAN, t) < 0 \
+            and _fault(flt, FAULT_FT_DROPOUT, t) < 0:
+        ft_tare_start(ft_s, lp[LP_TARE_SAMPLES])
+        ls[LS_RETARE] = 0.0
     tk[TK_FT_SAT] = 0.0
     tk[TK_FT_FRESH] = 1.0
     if _fault(flt, FAULT_FT_DROPOUT, t) >= 0:  # no new sample: the last one again
@@ -268,8 +290,9 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     else:  # a faulty sample is passed on as NaN for the watchdog to catch
         for i in range(6):
             tk[TK_FT + i] = math.nan
-    for i in range(6):
-        ls[LS_LAST_FT + i] = tk[TK_FT + i]
+    if _all_finite(tk[TK_FT:TK_FT + 6]):  # what a dropout repeats: the last real sample
+        for i in range(6):
+            ls[LS_LAST_FT + i] = tk[TK_FT + i]
 
 
 @njit
@@ -288,13 +311,17 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
     raised = _fault(flt, FAULT_CONTROLLER_EXCEPTION, t) >= 0
     tk[TK_RAISED] = 1.0 if raised else 0.0
     tk[TK_RESIDUAL_BAD] = 0.0
+    tk[TK_HELD] = 0.0
     if raised:  # the teleoperation step raised: no master command, no new set-point
         for i in range(6):
             wcmd[i] = 0.0
         for i in range(7):
             tau[i] = 0.0
-        T[:, :] = math.nan
-        T_cmd[:, :] = math.nan
+        for i in range(4):  # the log keeps the last pose estimate and its mapped command
+            for j in range(4):
+                T[i, j] = mlast[i, j]
+        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
+        tk[TK_HELD] = 1.0
     else:
         # the slave wrench at the tool point, rotated into {B}
         sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
@@ -326,6 +353,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
             for i in range(7):
                 tau[i] = 0.0
             ls[LS_REJECTED] += 1.0
+            tk[TK_HELD] = 1.0
         # slave: a new set-point every command period unless held
         map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
         held = not valid or wd[0] != 0.0
@@ -366,11 +394,13 @@ def detect(lp, ls, tk):
     none.  Each check is a symptom the real controller can see; the kind it names is the
     fault that shows it (``FAULT_*``):
 
-    * a count that cannot be read: encoder-nan; a count that moved more in one tick than a
-      hand can turn the joint (``LP_JUMP_COUNTS``): encoder-jump, on that channel;
+    * a count that cannot be read: encoder-nan; a count that moved more in one tick than the
+      joint can turn (``LP_JUMP_COUNTS``), until it jumps back: encoder-jump, on that
+      channel;
     * the seven counts disagree about the stylus (closure residual over its limit; the seven
-      encoders over-determine its six DOF): encoder-stuck (or slipped).  Only the part of
-      a stuck count's error that the one redundant DOF sees shows (docs/teleop.md);
+      encoders over-determine its six DOF): encoder-stuck (or slipped; or a strained
+      linkage).  The reading is rejected (torques off, slave held) without a trip.  Only
+      the part of a stuck count's error that the one redundant DOF sees shows;
     * the F/T sample not finite: ft-nan; not new (its sequence number did not advance):
       ft-dropout; clipped: ft-saturate;
     * a command not finite: master-tau-nan; none produced: controller-exception if the step
@@ -380,8 +410,8 @@ def detect(lp, ls, tk):
     c = tk[TK_COUNTS:TK_COUNTS + 7]
     if not _all_finite(c):
         return FAULT_ENCODER_NAN, -1
-    for i in range(7):
-        if abs(c[i] - ls[LS_LAST_COUNTS + i]) > lp[LP_JUMP_COUNTS + i]:  # False on NaN
+    for i in range(7):  # latched by _count_steps until the count jumps back
+        if abs(ls[LS_JUMP + i]) > lp[LP_JUMP_COUNTS + i]:
             return FAULT_ENCODER_JUMP, i
     if tk[TK_RESIDUAL_BAD] != 0.0:
         return FAULT_ENCODER_STUCK, -1
@@ -399,51 +429,90 @@ def detect(lp, ls, tk):
 
 
 @njit
-def _note_detected(t, flt, kind):
-    """The first detection of each active injected fault of ``kind`` (the run summary's
-    ``faults``: ``detected_at``)."""
+def _note_detected(t, flt, kind, channel):
+    """The first detection of each active injected fault of ``kind`` on ``channel`` (-1:
+    not known) (the run summary's ``faults``: ``detected_at``)."""
     for r in range(flt.shape[0]):
         if (flt[r, FLT_KIND] == kind and kind != 0 and flt[r, FLT_START] <= t < flt[r, FLT_END]
-                and flt[r, FLT_DETECTED] != flt[r, FLT_DETECTED]):
+                and flt[r, FLT_DETECTED] != flt[r, FLT_DETECTED]
+                and (channel < 0 or flt[r, FLT_CHANNEL] < 0
+                     or int(flt[r, FLT_CHANNEL]) == channel)):
             flt[r, FLT_DETECTED] = t
 
 
 @njit
-def _note_passed(t, flt):
-    """The outputs passed to the actuators on this tick: counted against every active
-    injected fault already detected (``safe`` is no such tick)."""
+def _note_passed(t, flt, desired, drive_min):
+    """The controllers' commands went to the actuators on this tick: counted against every
+    active injected fault already detected (``safe`` is no such tick; for a failed drive,
+    no such tick that commanded it above the current check's threshold, which the check
+    would have caught: a re-arm's first tick probes the drives); the first such tick after a
+    detected fault's end is its ``recovered_at``."""
     for r in range(flt.shape[0]):
-        if (flt[r, FLT_KIND] != 0.0 and flt[r, FLT_START] <= t < flt[r, FLT_END]
-                and flt[r, FLT_DETECTED] == flt[r, FLT_DETECTED]):
+        if flt[r, FLT_KIND] == 0.0 or flt[r, FLT_DETECTED] != flt[r, FLT_DETECTED]:
+            continue
+        if flt[r, FLT_START] <= t < flt[r, FLT_END]:
+            if flt[r, FLT_KIND] == FAULT_DRIVE_FAIL:
+                loaded = False
+                for i in range(7):
+                    if ((flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)
+                            and abs(desired[i]) > drive_min):
+                        loaded = True
+                if not loaded:
+                    continue
             flt[r, FLT_UNSAFE] += 1.0
+        elif t >= flt[r, FLT_END] and flt[r, FLT_RECOVERED] != flt[r, FLT_RECOVERED]:
+            flt[r, FLT_RECOVERED] = t
+
+
+@njit
+def _count_steps(lp, ls, tk):
+    """Book-keeping of the counts for ``detect``: a step above the plausible rate is added
+    to the channel's latched jump (a glitch and its undoing cancel), and the last finite
+    count is kept (what a stuck count repeats).  A latch also ends once the counts have
+    agreed about the stylus (closure residual within its limit) for ``LP_REARM`` ticks: a
+    step that put a count right (a stuck one catching up) must not hold the master off for
+    ever; a glitch the residual cannot see is then let through (docs/teleop.md)."""
+    for i in range(7):
+        c, last = tk[TK_COUNTS + i], ls[LS_LAST_COUNTS + i]
+        if c == c:
+            if last == last and abs(c - last) > lp[LP_JUMP_COUNTS + i]:
+                ls[LS_JUMP + i] += c - last
+                ls[LS_JUMP_AGE + i] = 0.0
+                if abs(ls[LS_JUMP + i]) <= lp[LP_JUMP_COUNTS + i]:
+                    ls[LS_JUMP + i] = 0.0  # jumped back
+            elif ls[LS_JUMP + i] != 0.0:
+                if tk[TK_RESIDUAL_BAD] == 0.0:
+                    ls[LS_JUMP_AGE + i] += 1.0
+                    if ls[LS_JUMP_AGE + i] >= lp[LP_REARM]:
+                        ls[LS_JUMP + i] = 0.0
+                else:
+                    ls[LS_JUMP_AGE + i] = 0.0
+            ls[LS_LAST_COUNTS + i] = c
 
 
 @njit
 def guard(t, lp, ls, wd, tk, ev, flt):
     """Fault detection and the watchdog on the tick's readings and commands; ``tk[TK_OK]``."""
+    _count_steps(lp, ls, tk)
     kind, channel = detect(lp, ls, tk)
     if kind == 0 and ls[LS_DRIVE_BAD] != 0.0:  # the current check of the last tick
         kind, channel = FAULT_DRIVE_FAIL, int(ls[LS_DRIVE_BAD]) - 1
     if kind != 0 and kind != ls[LS_DETECTED]:
-        _event(ev, ls, t, EV_FAULT_DETECTED, kind, channel)
+        _event(ev, ls, t, EV_RESIDUAL if kind == FAULT_ENCODER_STUCK else EV_FAULT_DETECTED,
+               kind, channel)
     ls[LS_DETECTED] = kind
-    _note_detected(t, flt, kind)
-    for i in range(7):
-        ls[LS_LAST_COUNTS + i] = tk[TK_COUNTS + i]
+    _note_detected(t, flt, kind, channel)
     finite = (_all_finite(tk[TK_COUNTS:TK_COUNTS + 7]) and _all_finite(tk[TK_FT:TK_FT + 6])
               and _all_finite(tk[TK_TAU:TK_TAU + 7]) and _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]))
     produced = tk[TK_PRODUCED] != 0.0
-    ok, code, good = watchdog_check(wd, lp[LP_REARM], produced, finite and kind == 0)
+    # a rejected reading is already safe (torques off, slave held): no trip, as before
+    fault = kind != 0 and kind != FAULT_ENCODER_STUCK
+    ok, code, good = watchdog_check(wd, lp[LP_REARM], produced, finite and not fault)
     if code == 1:
         _event(ev, ls, t, EV_WATCHDOG_MISSED if not produced else
                (EV_WATCHDOG_NONFINITE if not finite else EV_WATCHDOG_FAULT), 0, 0)
     elif code == 2:
         _event(ev, ls, t, EV_WATCHDOG_REARMED, good, 0)
-        for r in range(flt.shape[0]):
-            if (flt[r, FLT_KIND] != 0.0 and t >= flt[r, FLT_END]
-                    and flt[r, FLT_DETECTED] == flt[r, FLT_DETECTED]
-                    and flt[r, FLT_RECOVERED] != flt[r, FLT_RECOVERED]):
-                flt[r, FLT_RECOVERED] = t
     tk[TK_OK] = 1.0 if ok else 0.0
     if not _all_finite(tk[TK_TAU_S:TK_TAU_S + 6]):
         for i in range(6):
@@ -466,11 +535,10 @@ def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, e
     for i in range(7):
         desired[i] = tk[TK_TAU + i] / kt[i] if ok else 0.0
     n_sat = drive_command(drv_p, desired, volt, code, dirs, cur, sat)
-    r_drive = _fault(flt, FAULT_DRIVE_FAIL, t)
     ls[LS_DRIVE_BAD] = 0.0
     for i in range(7):
         expected = cur[i]
-        if _on_channel(flt, r_drive, i):
+        if _active_on(flt, FAULT_DRIVE_FAIL, t, i):
             cur[i] = 0.0  # the failed drive delivers nothing
         if abs(expected) > lp[LP_DRIVE_MIN] and abs(cur[i]) < 0.5 * abs(expected):
             if ls[LS_DRIVE_BAD] == 0.0:
@@ -480,12 +548,13 @@ def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, e
         if ls[LS_DETECTED] != FAULT_DRIVE_FAIL:
             _event(ev, ls, t, EV_FAULT_DETECTED, FAULT_DRIVE_FAIL, ls[LS_DRIVE_BAD] - 1.0)
         ls[LS_DETECTED] = FAULT_DRIVE_FAIL
-        _note_detected(t, flt, FAULT_DRIVE_FAIL)
+        _note_detected(t, flt, FAULT_DRIVE_FAIL, int(ls[LS_DRIVE_BAD]) - 1)
         tk[TK_OK] = 0.0
     tk[TK_CTRL_S] = _clock(fn, sc[20]) - t0
     if ok:
         motor_torque(kt, cur, tau_m)
-        _note_passed(t, flt)
+        if tk[TK_HELD] == 0.0:
+            _note_passed(t, flt, desired, lp[LP_DRIVE_MIN])
     else:
         tau_m[:] = 0.0
     for i in range(7):

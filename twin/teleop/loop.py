@@ -64,14 +64,16 @@ NOISE_ROWS = 20 * BLOCK_TICKS  # F/T noise rows drawn at once
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
 
-#: A master joint rate no hand reaches through the linkage (rad/s), an ESTIMATE: the
-#: scenarios' fastest motion turns a motor at 2.4 rad/s, a brisk hand perhaps 5; a count
-#: change per tick above this rate (13 counts of the 4000-count encoders, 5 of the roll's
-#: 1440) is an encoder glitch (``encoder-jump``).
-MAX_JOINT_RATE = 20.0
+#: A master joint rate the device does not reach (rad/s), an ESTIMATE: the scenarios turn
+#: a motor at 2.4 rad/s, the unpowered master falling (idle without its counterbalance, or
+#: held off by the watchdog) at 18; a count step per tick above this rate (64 counts of
+#: the 4000-count encoders, 23 of the roll's 1440) is an encoder glitch (``encoder-jump``).
+MAX_JOINT_RATE = 100.0
 
-#: Command current (A) above which a drive's current monitor is checked, an ESTIMATE: 2 %
-#: of the smallest peak current of the drives (docs/hardware.md), above a monitor's offset.
+#: Command current (A) above which a drive's delivered current is checked, an ESTIMATE
+#: (the thesis describes no current monitor; we assume one read each tick): 5.6 % of the
+#: smallest peak current (0.36 A, A7, docs/hardware.md), so that a monitor's offset of a
+#: few mA would not raise a false alarm.
 DRIVE_CHECK_MIN_A = 0.02
 
 #: Fault kinds (``TeleopLoop.inject``, the ``--fault`` option and a scenario's ``faults``;
@@ -287,6 +289,9 @@ class TeleopLoop:
         if not (math.isfinite(t_start) and math.isfinite(t_end) and t_start < t_end):
             raise ValueError(f"t_start, t_end: need finite t_start < t_end, got {t_start}, "
                              f"{t_end}")
+        if t_start < self.cfg.control_dt:  # the detectors compare with a good first reading
+            raise ValueError(f"t_start: a fault starts after the first tick (>= "
+                             f"{self.cfg.control_dt} s), got {t_start}")
         code = self.FAULTS[fault]
         takes_channel = FAULT_KINDS[_KIND_NAMES[code]][1]
         ch = -1
@@ -461,6 +466,9 @@ def _event_text(code: int, a: float, b: float) -> tuple[str, str]:
         name = _KIND_NAMES.get(int(a), f"kind {int(a)}")
         where = f" on {MASTER_JOINT_NAMES[int(b)]}" if 0 <= int(b) < 7 else ""
         return "error", f"fault detected: {name}{where}"
+    if code == K.EV_RESIDUAL:
+        return "error", ("master: the encoders disagree (closure residual over its limit): "
+                         "reading rejected (a stuck or slipped encoder, or a strained linkage)")
     if code == K.EV_WATCHDOG_FAULT:
         return trip_event(False, "fault detected")
     if code == K.EV_ENCODER:
