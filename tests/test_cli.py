@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -47,3 +48,18 @@ def test_console_script_usage_errors_exit_nonzero():
     assert r.returncode == 2 and "invalid choice: 'nosuch'" in r.stderr
     r = subprocess.run([sys.executable, "-m", "twin.cli"], capture_output=True, text=True)
     assert r.returncode == 2
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--list"], ["design", "--help"],
+                                  ["sweep", "--help"]])
+def test_start_up_imports_no_simulator_compiler_or_plotting(argv):
+    # twin --help and twin run --list must stay well under a second: numba alone costs ~0.4 s
+    code = ("import sys, runpy; sys.argv = ['twin'] + " + repr(argv) + "\n"
+            "try:\n    runpy.run_module('twin.cli', run_name='__main__')\n"
+            "except SystemExit:\n    pass\n"
+            "heavy = sorted(m for m in ('numba', 'mujoco', 'matplotlib', 'ray', 'pyarrow')\n"
+            "               if m in sys.modules)\n"
+            "print('HEAVY', heavy)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], check=True).stdout
+    assert "HEAVY []" in out, out[-300:]

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twin._jit import njit
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics import CrsA465, HapticMaster
-from twin.kinematics._types import ArrayLike, FloatArray
 from twin.kinematics._validate import check_rotation
 
 #: Columns: images in {0} of the master axes i, j, k.

@@ -25,9 +25,9 @@ from typing import Protocol
 import numpy as np
 
 from twin._jit import njit
+from twin._types import ArrayLike, FloatArray, TorqueModel
 from twin.kinematics import HapticMaster
 from twin.kinematics._master_kernels import master_forward, master_joint_torques
-from twin.kinematics._types import ArrayLike, FloatArray, TorqueModel
 
 
 @dataclass

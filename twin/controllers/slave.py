@@ -35,9 +35,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twin._jit import njit
+from twin._types import ArrayLike, FloatArray, TorqueModel
 from twin.kinematics import CrsA465
 from twin.kinematics._crs_kernels import crs_inverse, crs_select
-from twin.kinematics._types import ArrayLike, FloatArray, TorqueModel
 
 #: Joint inertias (kg m^2) of models/crs_a465.xml at the ready pose (diagonal of the mass
 #: matrix, armature included), for the gain design above.

@@ -43,7 +43,7 @@ from typing import Protocol
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray, IntArray
+from twin._types import ArrayLike, FloatArray, IntArray
 
 from .gii import gii_from_extremes, sv_extremes
 

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS, HapticMaster
-from twin.kinematics._types import ArrayLike, FloatArray
 
 from .gii import gii_from_extremes, singular_values
 

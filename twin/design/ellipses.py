@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
+from twin._types import ArrayLike, BoolArray, FloatArray
 
 from . import planar
 from .gii import gii_from_extremes, singular_values

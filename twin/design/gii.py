@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray
+from twin._types import ArrayLike, FloatArray
 
 
 def _as_matrix(name: str, A) -> np.ndarray:

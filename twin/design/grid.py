@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray
+from twin._types import ArrayLike, FloatArray
 
 
 def axis_values(lo: float, hi: float, step: float) -> FloatArray:

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS
-from twin.kinematics._types import ArrayLike, FloatArray
 
 from . import planar
 from .grid import ParameterGrid, axis_values

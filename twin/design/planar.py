@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray
+from twin._types import ArrayLike, FloatArray
 
 from .gii import sv2_extremes
 from .grid import ParameterGrid

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray
+from twin._types import ArrayLike, FloatArray
 
 from . import culling, planar
 from .gii import gii_from_extremes

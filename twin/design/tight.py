@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from twin.kinematics._types import FloatArray
+from twin._types import FloatArray
 
 from . import culling
 from .planar import PlanarFiveBarProblem, _arm

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from twin._types import ArrayLike, BoolArray, FloatArray
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS, ExtendedFiveBar, FiveBar, HapticMaster
-from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
 
 #: Table 4.2's dexterous box: X 160, Y 100, Z 100 mm (m, full edges).
 DEXTEROUS_BOX = 2.0 * DEXTEROUS_HALF_EXTENTS

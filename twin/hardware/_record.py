@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from twin.kinematics._types import AnyArray
+from twin._types import AnyArray
 
 
 class Record:

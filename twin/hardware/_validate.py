@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import DTypeLike
 
-from twin.kinematics._types import AnyArray, ArrayLike, FloatArray
+from twin._types import AnyArray, ArrayLike, FloatArray
 
 from . import _kernels as _k
 

@@ -42,7 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, BoolArray, FloatArray, IntArray
+from twin._types import ArrayLike, BoolArray, FloatArray, IntArray
 
 from . import _kernels as _k
 from . import _validate as _v

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
+from twin._types import ArrayLike, BoolArray, FloatArray
 
 from . import _kernels as _k
 from . import _validate as _v

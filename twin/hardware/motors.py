@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, BoolArray, FloatArray
+from twin._types import ArrayLike, BoolArray, FloatArray
 
 from . import _kernels as _k
 from . import _validate as _v

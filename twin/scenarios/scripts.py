@@ -16,8 +16,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from twin._jit import njit
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics import HapticMaster
-from twin.kinematics._types import ArrayLike, FloatArray
 
 from .params import ParamValue
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from twin._types import FloatArray
 from twin.kinematics import DEXTEROUS_HALF_EXTENTS, CrsA465, HapticMaster, exp_so3, log_so3
-from twin.kinematics._types import FloatArray
 
 from .fixtures import hold_motors, lock_here, master_with_held_motors, master_with_locked_stylus
 from .master import MasterSim, loop_holding_torques

@@ -33,8 +33,8 @@ import mujoco
 import numpy as np
 
 from twin._jit import njit
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics._master_kernels import fivebar_elbows, fivebar_forward, master_wrist_angles
-from twin.kinematics._types import ArrayLike, FloatArray
 
 from ._mjc import F_COMPOS, F_JAC, F_KINEMATICS, F_RNE, MJ, ccall
 from .master import MasterSim

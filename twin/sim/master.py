@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from twin._types import ArrayLike, FloatArray, IntArray
 from twin.kinematics import HapticMaster
-from twin.kinematics._types import ArrayLike, FloatArray, IntArray
 
 from .master_model import ACTUATORS, MOTOR_JOINTS
 from .models import element_id

@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from twin._jit import njit
-from twin.kinematics._types import FloatArray, IntArray
+from twin._types import FloatArray, IntArray
 
 from ._mjc import F_MAT2QUAT, F_OBJECT_VELOCITY, F_QUAT2VEL, MJ, ccall
 from .master import MasterSim

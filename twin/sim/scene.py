@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from twin.kinematics._types import ArrayLike, FloatArray
+from twin._types import ArrayLike, FloatArray
 
 from .master import MasterSim
 from .models import MODELS_DIR, ModelError, model_path

@@ -9,8 +9,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from twin._types import ArrayLike, FloatArray
 from twin.kinematics import CrsA465
-from twin.kinematics._types import ArrayLike, FloatArray
 
 from .master import site_pose
 from .models import element_id
