@@ -290,10 +290,10 @@ def test_sigterm_mid_run_summary_and_log_agree(tmp_path):
 
     if not cache_is_warm():  # compile here (minutes, once), so the signal lands mid-run
         from twin import scenarios
-        from twin.teleop.loop import TeleopLoop
+        from twin.teleop.run import run_scenario
 
-        cfg, script, push = scenarios.get("idle").build(scenarios.parameters("idle"))
-        TeleopLoop(cfg, script, push).run(1)
+        run_scenario("idle", scenarios.parameters("idle", duration=0.01), tmp_path / "warm",
+                     progress=False)  # the loop's and the log writer's kernels
     from twin.log import read_run
 
     out = tmp_path / "r"

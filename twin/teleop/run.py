@@ -43,9 +43,9 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                     value=float(f["value"] or 0))
     n = round(cfg.duration / cfg.control_dt)
     status = "completed"
-    with RunLogger(mcap_path, meta, static_frames=static_frames(loop), tf_frames=TF_FRAMES,
-                   foxglove_rate=foxglove_rate) as log:
-        try:
+    try:  # a summary also when the logger's own start-up (its kernels) is interrupted
+        with RunLogger(mcap_path, meta, static_frames=static_frames(loop),
+                       tf_frames=TF_FRAMES, foxglove_rate=foxglove_rate) as log:
             done = 0
             while done < n:
                 k = min(BLOCK_TICKS, n - done)
@@ -54,20 +54,43 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 done += k
                 if progress and done % 200 < k:
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
-        except (KeyboardInterrupt, SystemExit):  # Ctrl-C; SIGTERM (the logger's SystemExit)
-            status = "interrupted"
-            raise
-        except BaseException:
-            status = "error"
-            raise
-        finally:
-            if progress:
-                sys.stderr.write("\n")
-            wall = time.perf_counter() - start
-            summary = _summary(name, params, loop, wall, status, mcap_path)
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C; SIGTERM (the logger's SystemExit)
+        status = "interrupted"
+        raise
+    except BaseException:
+        status = "error"
+        raise
+    finally:
+        if progress:
+            sys.stderr.write("\n")
+        wall = time.perf_counter() - start
+        summary = _summary(name, params, loop, wall, status, mcap_path)
+        with _signals_held():  # a second Ctrl-C/SIGTERM must not cut the summary off
             write_text_atomic(out_dir / f"{name}.summary.json",
                               json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+class _signals_held:
+    """Ctrl-C and SIGTERM held back (delivered on exit) while a block runs, in the main
+    thread; elsewhere a no-op."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._held = threading.current_thread() is threading.main_thread()
+        if self._held:
+            self._old = signal.pthread_sigmask(signal.SIG_BLOCK,
+                                               {signal.SIGINT, signal.SIGTERM})
+        return self
+
+    def __exit__(self, *exc):
+        if self._held:
+            import signal
+
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
 
 
 def _summary(name, params, loop, wall, status, mcap_path) -> dict:
