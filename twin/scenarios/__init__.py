@@ -66,7 +66,8 @@ def _build_free_motion(p: dict[str, ParamValue]) -> Built:
                      command_period=p["command_period"],
                      master=MasterConfig(feedback=p["feedback"]),
                      slave=SlaveConfig(smoothing=p["smoothing"],
-                                       sigmoid_duration=p["sigmoid_duration"]))
+                                       sigmoid_duration=p["sigmoid_duration"],
+                                       omega=p["slave_omega"]))
     return cfg, free_motion_script(p), None
 
 
@@ -135,7 +136,9 @@ SCENARIOS = {
          "smoothing": Param(str, choices=("none", "sigmoid")),
          "sigmoid_duration": Param(float, 0.001, 5.0),
          "command_period": Param(float, 0.001, 1.0),
-         "position_scale": Param(float, 0.1, 5.0), "feedback": Param(bool)},
+         "position_scale": Param(float, 0.1, 5.0), "feedback": Param(bool),
+         "slave_omega": Param(float, 5.0, 400.0,
+                              doc="natural frequency of the slave's joint PD (rad/s)")},
         _build_free_motion),
     "force-feedback": Scenario(
         "force-feedback", "pushes on the slave's tool along the axes that map onto master x, "

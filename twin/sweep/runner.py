@@ -97,7 +97,10 @@ def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> d
     try:
         try:
             _test_failure(params)
-            out["summary"] = run_scenario(scenario, params, tmp, progress=False)
+            # a log that is not kept needs no Foxglove topics (the metrics read /ticks):
+            # less work for the writer thread, which shares the cores with the workers
+            out["summary"] = run_scenario(scenario, params, tmp, progress=False,
+                                          foxglove_rate=100.0 if keep_log else 0.0)
             out["status"] = out["summary"]["status"]
         except Exception as exc:  # noqa: BLE001 - the run fails, the sweep goes on
             out["error"] = _one_line(exc)
