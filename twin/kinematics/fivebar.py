@@ -153,8 +153,9 @@ class _FiveBarBase:
         """Motor angles (..., 3) placing O3 at ``p`` (..., 3) in {b}; NaN where unreachable.
 
         The waist solution keeps the end point on the positive radial side (rho > 0):
-        ``q1 = atan2(z, y)``.  (3.145)'s ``tan^-1(z/y) sgn(O3.k)`` folds every point with
-        z < 0 onto z > 0 and divides by zero at the home posture (y = 0).
+        ``q1 = atan2(z, y)``.  (3.145)'s ``tan^-1(z/y) sgn(O3.k)`` is a half turn off
+        wherever y < 0 (every waist angle above 90 deg, half of the device's range);
+        (3.24)'s ``atan2(z, y) sgn(O3.k)`` fails only for z < 0 (docs/kinematics.md, row 3).
         """
         p = as_batch("p", p, (3,))
         return _map(_k.fivebar_inverse, _k.fivebar_inverse_batch, self._geom, p, 3, (3,))
