@@ -112,8 +112,12 @@ FLT_COLS = 8
 
 @njit
 def _fault(flt, kind, t):
-    """The row of an active injected fault of ``kind`` at time t, or -1."""
+    """The row of an active injected fault of ``kind`` at time t, or -1.  Rows fill from
+    the first (``TeleopLoop.inject``): the first empty one ends every search of the table,
+    so a run without faults pays one comparison."""
     for r in range(flt.shape[0]):
+        if flt[r, FLT_KIND] == 0.0:
+            break
         if flt[r, FLT_KIND] == kind and flt[r, FLT_START] <= t < flt[r, FLT_END]:
             return r
     return -1
@@ -123,6 +127,8 @@ def _fault(flt, kind, t):
 def _active_on(flt, kind, t, i):
     """Whether any active injected fault of ``kind`` covers motor channel ``i``."""
     for r in range(flt.shape[0]):
+        if flt[r, FLT_KIND] == 0.0:
+            break
         if (flt[r, FLT_KIND] == kind and flt[r, FLT_START] <= t < flt[r, FLT_END]
                 and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)):
             return True
@@ -134,6 +140,8 @@ def _jump_on(flt, t, i):
     """The counts every active ``encoder-jump`` adds on channel ``i``."""
     s = 0.0
     for r in range(flt.shape[0]):
+        if flt[r, FLT_KIND] == 0.0:
+            break
         if (flt[r, FLT_KIND] == FAULT_ENCODER_JUMP and flt[r, FLT_START] <= t < flt[r, FLT_END]
                 and (flt[r, FLT_CHANNEL] < 0 or int(flt[r, FLT_CHANNEL]) == i)):
             s += flt[r, FLT_VALUE]
