@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 test: $(STAMP)
 	$(BIN)/ruff check twin tests benchmarks
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup
 
 # The thesis experiments: free motion (no smoothing, sigmoid), force feedback, contact;
 # each run's MCAP log, HTML report and MP4 replay under renders/ (generated, not committed).

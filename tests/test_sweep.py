@@ -24,6 +24,9 @@ from twin.sweep.spec import EXAMPLES, MAX_RUNS, SpecError, load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
+# under pytest-xdist (`make test` runs two processes) every test of this file runs in one of
+# them (`--dist loadgroup`): one Ray instance at a time, the module's fixture shared
+pytestmark = pytest.mark.xdist_group("ray")
 FAIL_VALUE = 0.0123  # amp_x of the runs made to fail (runner.TEST_FAIL_ENV)
 CRASH_VALUE = 0.0124  # amp_x of the runs whose worker exits
 
@@ -258,7 +261,15 @@ def test_one_and_two_workers_give_the_same_table(ray_local, tmp_path):
     csv_rows = (tmp_path / "w2" / "results.csv").read_text().strip().splitlines()
     assert len(csv_rows) == 9 and csv_rows[0].split(",")[:3] == ["position_scale", "smoothing",
                                                                  "duration"]
-    assert two.run_s < one.run_s, (one.run_s, two.run_s)
+    # two workers ran at once: runs of different workers overlap in time (their wall
+    # time is the benchmark's business, benchmarks/sweep.py: a timed assertion here would
+    # fail whenever other work shares the cores)
+    assert len(two.spans) == 8 and len({w for w, _, _ in two.spans}) == 2
+    overlap = max(min(e1, e2) - max(s1, s2) for w1, s1, e1 in two.spans
+                  for w2, s2, e2 in two.spans if w1 != w2)
+    assert overlap > 0.5 * min(e - s for _, s, e in two.spans), two.spans
+    assert all(e1 <= s2 or e2 <= s1 for w1, s1, e1 in one.spans for w2, s2, e2 in one.spans
+               if (s1, e1) != (s2, e2))  # one worker: one run at a time
     # each run's folder: summary (with every field the spec knows of), metrics, record
     d = tmp_path / "w1" / "runs" / t1[0]["run"]
     summary = json.loads((d / "summary.json").read_text())

@@ -16,7 +16,7 @@ Cache validity: numba invalidates a cached function when *its own* file changes,
 kernel it calls (from another file, compiled into it) does, so an edited kinematics kernel
 would leave the loop's cached machine code stale.  The cache therefore lives in a directory
 named by a hash of every source file that kernels are compiled from or read constants of
-(``twin/__pycache__/numba-HASH``; the CLI, design, report, render and most of the log are
+(``twin/__pycache__/numba-HASH``; the CLI, design, live, report, render and most of the log are
 left out, see ``_compiled_in``): an edit of those starts a fresh cache (the first run after
 it compiles again, one to three minutes for the loop).  ``NUMBA_CACHE_DIR``, if set by the
 user, wins.  This module must be imported before numba (every kernel module imports it first).
@@ -34,7 +34,7 @@ _PACKAGE = Path(__file__).resolve().parent
 # Sources that no kernel compiles in (no ``njit`` code, no constant a kernel reads): editing
 # them keeps the cache.  Everything else counts, including modules whose constants a kernel
 # freezes at compile time (``twin.log.ticks``'s layout, the kinematics' parameters).
-_NOT_COMPILED_DIRS = ("design", "render", "report", "sweep")
+_NOT_COMPILED_DIRS = ("design", "live", "render", "report", "sweep")
 _NOT_COMPILED_FILES = ("cli.py", "check.py", "_outputs.py")
 _COMPILED_IN_PARTLY = {"log": ("_kernels.py", "ticks.py"), "scenarios": ("scripts.py",)}
 

@@ -92,6 +92,7 @@ def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> d
 
     tmp = Path(tempfile.mkdtemp(prefix="twin-sweep-"))
     t0 = time.perf_counter()
+    began = time.time()  # the wall clock: comparable between the processes of a machine
     out: dict = {"status": "error", "error": None, "summary": None, "report": None,
                  "mcap": None}
     try:
@@ -124,6 +125,7 @@ def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> d
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     out["wall_s"] = time.perf_counter() - t0
+    out["span"] = (began, time.time())
     out["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return out
 
@@ -181,6 +183,9 @@ class Outcome:
     run_s: float = 0.0             # from the first run submitted to the last one back
     wall_s: float = 0.0            # the whole sweep
     worker_start_s: list[float] = field(default_factory=list)
+    #: (worker, start, end) of each run that ran, on the workers' wall clock (time.time()):
+    #: which runs of different workers overlapped (not part of the table)
+    spans: list[tuple[str, float, float]] = field(default_factory=list)
     missing_metrics: list[str] = field(default_factory=list)
     tables: tuple[Path, Path] | None = None
 
@@ -321,6 +326,8 @@ def run_sweep(spec: Spec, out: Path, workers: int | None = None, address: str | 
                         res = {"status": "error", "error": _one_line(exc.cause or exc),
                                "wall_s": float("nan"), "worker": "?"}
                         free.append(a)
+                    if "span" in res:
+                        oc.spans.append((res["worker"], *res["span"]))
                     record = R.save_run(out, spec, run, res, code)
                     row = R.make_row(spec, run, record, *R.load_run(out, spec, run)[1:])
                     done[run.index] = row
