@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import base64
 import dataclasses
 import json
 import re
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from twin import scenarios
@@ -37,9 +38,13 @@ def free_report(free_log, tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def sigmoid_metrics(tmp_path_factory):
-    log = _log(tmp_path_factory, "free-motion", ["smoothing=sigmoid"], 2.0, "sigmoid")
-    return build_report(log, tmp_path_factory.mktemp("sigmoid_report"))
+def sigmoid_log(tmp_path_factory):
+    return _log(tmp_path_factory, "free-motion", ["smoothing=sigmoid"], 2.0, "sigmoid")
+
+
+@pytest.fixture(scope="session")
+def sigmoid_metrics(sigmoid_log, tmp_path_factory):
+    return build_report(sigmoid_log, tmp_path_factory.mktemp("sigmoid_report"))
 
 
 @pytest.fixture(scope="session")
@@ -68,9 +73,13 @@ def ff_force_only_metrics(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def contact_metrics(tmp_path_factory):
-    log = _log(tmp_path_factory, "contact", ["approach=0.6", "hold=0.3"], 1.6, "contact")
-    return build_report(log, tmp_path_factory.mktemp("contact_report"))
+def contact_log(tmp_path_factory):
+    return _log(tmp_path_factory, "contact", ["approach=0.6", "hold=0.3"], 1.6, "contact")
+
+
+@pytest.fixture(scope="session")
+def contact_metrics(contact_log, tmp_path_factory):
+    return build_report(contact_log, tmp_path_factory.mktemp("contact_report"))
 
 
 def test_free_motion_tracking_metrics(free_report):
@@ -130,14 +139,143 @@ def test_contact_metrics(contact_metrics):
     assert c["master_stable"]
 
 
-def test_html_and_metrics_json(free_report):
+def test_html_is_self_contained_with_formatted_tables(free_report):
+    from html.parser import HTMLParser
+
     m, out = free_report
     page = (out / "report.html").read_text(encoding="utf-8")
-    uris = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
-    assert len(uris) >= 3
-    assert all(base64.b64decode(u)[:8] == b"\x89PNG\r\n\x1a\n" for u in uris)
-    assert not re.search(r"(src|href)=['\"](?!data:)", page)  # self-contained
+
+    class Links(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.external, self.scripts, self.text = [], 0, []
+
+        def handle_starttag(self, tag, attrs):
+            self.scripts += tag == "script"
+            self.external += [v for k, v in attrs if k in ("src", "href")
+                              and v and not v.startswith(("data:", "#"))]
+
+        def handle_data(self, data):
+            if self.lasttag != "script":
+                self.text.append(data)
+
+    p = Links()
+    p.feed(page)
+    assert p.external == []  # no file, script, style or font fetched at view time
+    assert page.count("Plotly.newPlot(") >= 6  # the six free-motion figures at least
+    from plotly.offline import get_plotlyjs
+
+    assert page.count(get_plotlyjs()[:500]) == 1  # plotly.js inlined once
+    text = " ".join(p.text)
+    assert not re.search(r"\d\.\d{7,}", text)  # no 17-digit floats in the tables
+    pos = m["tracking"]["position_rms_total_m"] * 1e3
+    assert f"{pos:.2f} mm" in text  # mm, two decimals
+    assert "excluded from every metric" in text
     assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(m))
+
+
+def test_pose_ref_splits_the_smoothing_lag_from_the_controller_lag(free_report,
+                                                                    sigmoid_metrics):
+    plain, sig = free_report[0]["tracking"], sigmoid_metrics["tracking"]
+    # no smoothing: pose_ref is the set-point itself, the whole lag is the PD's
+    assert plain["lag_smoothing"]["lag_ms"] <= 1.0
+    assert plain["lag_controller"]["lag_ms"] == pytest.approx(plain["lag_ms"], abs=1.0)
+    # sigmoid: the 0.2 s blend dominates; the PD behind its reference lags as before
+    assert sig["lag_smoothing"]["lag_ms"] > 5 * sig["lag_controller"]["lag_ms"]
+    assert sig["lag_controller"]["lag_ms"] == pytest.approx(
+        plain["lag_controller"]["lag_ms"], abs=5.0)
+
+
+def test_a_lag_at_the_search_limit_is_flagged_and_printed_as_such(sigmoid_metrics,
+                                                                   tmp_path):
+    from twin.report import tables
+
+    tr = sigmoid_metrics["tracking"]
+    limit = tr["lag_search_max_ms"]
+    hit = [v for v in tr["lag_per_axis"].values() if v["at_search_limit"]]
+    assert hit and all(v["lag_ms"] == pytest.approx(limit) for v in hit)
+    assert tr["lag_at_search_limit"] == (tr["lag_ms"] >= limit - 1e-6)
+    assert tables.lag({"lag_ms": limit, "at_search_limit": True}, limit).startswith("> 200 ms")
+    assert tables.lag({"lag_ms": 18.0, "at_search_limit": False}, limit) == "18 ms"
+
+
+def test_untared_ft_samples_are_left_out_of_the_metrics(contact_log):
+    """Before the tare the sensor reads the tool's weight (the tool body of
+    models/crs_a465.xml plus the 0.2 N bias); those samples are in no metric."""
+    from twin.log import read_run
+    from twin.report import metrics
+    from twin.report.tare import TARE_AT_DEFAULT
+    from twin.teleop.loop import LoopConfig
+
+    assert TARE_AT_DEFAULT == LoopConfig().tare_at
+    run = read_run(contact_log)
+    m, _ = metrics.compute(run)
+    tare = m["ft_tare"]
+    ft = run.series("/slave/wrench")
+    dt = float(ft["t"][1] - ft["t"][0])
+    assert tare["t_s"] == pytest.approx(LoopConfig().tare_at + 100 * dt)
+    before = ft["t"] < tare["t_s"] - 1e-9
+    assert tare["excluded_samples"] == int(before.sum()) > 0
+    xml = (Path(__file__).parents[1] / "models" / "crs_a465.xml").read_text()
+    tool_mass = float(re.search(r'<body name="tool">\s*<inertial[^>]*mass="([0-9.]+)"',
+                                xml).group(1))
+    weight = tool_mass * 9.81
+    assert tare["untared_force_mean_N"] == pytest.approx(weight, abs=LoopConfig().ft_bias * 2)
+    # the tare takes the weight (and bias) off: the reading steps by about that much
+    k = int(before.sum())
+    step = ft["force"][k - 10:k].mean(axis=0) - ft["force"][k:k + 10].mean(axis=0)
+    assert np.linalg.norm(step) == pytest.approx(weight, abs=0.5)  # inertia of the descent
+    # the contact mean over the tared samples only: recomputed here from the log
+    wc = run.series("/master/wrench_cmd")
+    f = np.linalg.norm(ft["force"][~before], axis=1)
+    assert np.array_equal(wc["t"], ft["t"])
+    c = m["contact"]
+    assert c["sensed_force_mean_N"] == pytest.approx(f[f > 2.0].mean(), rel=1e-12)
+    assert c["contact_samples"] == int((f > 2.0).sum())
+
+
+def test_sensor_to_master_mapping_is_the_codes_and_the_logs(ff_metrics):
+    from twin.controllers.mapping import Q_READY, R_MAP_DEFAULT
+    from twin.kinematics import CrsA465
+    from twin.report import axes
+
+    amap = ff_metrics["force_feedback"]["sensor_to_master"]
+    # at the ready pose, sensor axes = {6}: R_map^T R_0_6
+    want = axes.signed_permutation(R_MAP_DEFAULT.T @ CrsA465().forward(Q_READY)[:3, :3])
+    assert np.array_equal(np.array(amap["permutation"]), want)
+    assert amap["text"] == axes.describe(want)
+    assert amap["fitted_vs_formula_deg"] < 2.0  # the log's rendered force agrees
+    assert amap["fitted_scale"] == pytest.approx(0.023, rel=0.02)  # force_scale
+    peak = scenarios.parameters("force-feedback", FF)["peak_force"]
+    for p in ff_metrics["force_feedback"]["pushes"]:
+        i = "xyz".index(p["master_axis"])
+        j = int(np.argmax(np.abs(want[i])))
+        assert p["sensor_axis"] == f"{'+' if want[i, j] > 0 else '-'}F{'xyz'[j]}"
+        # the push reads along that sensor axis, with that sign, at the peak force
+        assert want[i, j] * p["sensed_force_N"][j] == pytest.approx(peak, rel=0.1)
+        assert p["mean_current_A"] is not None  # signed currents, for the bar chart
+
+
+def test_contact_figure_is_scaled_to_the_penetration(contact_log, contact_metrics):
+    from twin.log import read_run
+    from twin.report import figures_force
+    from twin.report.metrics import _ft, _series
+
+    run = read_run(contact_log)
+    c = contact_metrics["contact"]
+    figs = figures_force.contact(_series(run, "/slave/pose"), _series(run, "/slave/pose_cmd"),
+                                 _series(run, "/slave/pose_ref"), c,
+                                 _ft(run, contact_metrics["ft_tare"]),
+                                 _series(run, "/master/wrench_cmd"), 0.15)
+    lo, hi = figs[0][1].layout.yaxis2.range  # um, the contact panel
+    pen_um = c["penetration_m"] * 1e6
+    assert lo < -pen_um and hi > 0  # the penetration is in view...
+    assert hi - lo < 5 * pen_um  # ...and fills the axis (not the 85 mm travel)
+    from twin.controllers.mapping import Q_READY
+    from twin.kinematics import CrsA465
+
+    travel_mm = (CrsA465().forward(Q_READY)[2, 3] - c["table_height_m"]) * 1e3
+    assert hi - lo < 0.1 * travel_mm * 1e3  # um
 
 
 def _cli(argv):
@@ -151,6 +289,24 @@ def test_cli_writes_report(free_log, tmp_path, capsys):
     assert _cli(["report", str(free_log), "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "report.html").is_file()
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["scenario"] == "free-motion"
+
+
+def test_cli_overlays_two_runs_of_one_scenario(free_log, sigmoid_log, tmp_path, capsys):
+    assert _cli(["report", str(free_log), str(sigmoid_log), "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "[smoothing=none]" in out and "[smoothing=sigmoid]" in out and "> 200 ms" in out
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["labels"] == ["smoothing=none", "smoothing=sigmoid"]
+    assert [r["parameters"]["smoothing"] for r in m["runs"]] == ["none", "sigmoid"]
+    page = (tmp_path / "r" / "report.html").read_text(encoding="utf-8")
+    assert page.count("[smoothing=sigmoid]") >= 6  # in every free-motion figure
+
+
+def test_cli_refuses_an_overlay_of_two_scenarios(free_log, contact_log, tmp_path, capsys):
+    assert _cli(["report", str(free_log), str(contact_log), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "one scenario" in err and "'contact'" in err
+    assert not (tmp_path / "r" / "report.html").exists()
 
 
 @pytest.mark.parametrize("case", ["missing", "not_mcap", "unwritable"])

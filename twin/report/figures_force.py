@@ -73,6 +73,8 @@ def push_pairs(ft, mot, ff, ramp) -> list[tuple[str, go.Figure]]:
     out = []
     amap = ff.get("sensor_to_master")
     for p, (ff_fig, cur_fig) in zip(ff["pushes"], PUSH_FIGURES, strict=False):
+        if not p["samples"]:  # a push the (short) log does not reach: no empty figure
+            continue
         a, b = p["hold_s"]
         span = (a - ramp - MARGIN, b + ramp + MARGIN)
         ax, sensor = p["master_axis"], p.get("sensor_axis", "?")

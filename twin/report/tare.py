@@ -20,7 +20,7 @@ import numpy as np
 from twin.hardware.ft_sensor import TARE_SAMPLES
 
 #: s, the loop's default ``LoopConfig.tare_at`` (twin/teleop/loop.py), which no scenario
-#: overrides; tests/test_report_tare.py checks the two agree.
+#: overrides; tests/test_report.py checks the two agree.
 TARE_AT_DEFAULT = 0.05
 
 
