@@ -134,6 +134,20 @@ def _parser():
                    help="script a fault, e.g. encoder-stuck:A2@0.2-0.4 (repeatable; kinds in "
                         "docs/teleop.md)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    lv = r.add_argument_group("live view (docs/teleop.md, Live view)")
+    lv.add_argument("--live", action="store_true",
+                    help="pace the run to the wall clock and serve it to Foxglove over "
+                         "WebSocket (the log is written as usual)")
+    lv.add_argument("--rate", type=float, metavar="R",
+                    help="simulated seconds per wall second with --live/--viewer (default "
+                         "1.0: real time)")
+    lv.add_argument("--host", metavar="H",
+                    help="address the live server listens on (default 127.0.0.1)")
+    lv.add_argument("--port", type=int, metavar="P",
+                    help="its TCP port (default 8765; 0: any free port)")
+    lv.add_argument("--viewer", action="store_true",
+                    help="also open MuJoCo's passive viewer (needs a display; paces the "
+                         "run like --live)")
     return p
 
 
@@ -168,10 +182,16 @@ def _run(args, parser) -> int:
         parser.error("a scenario name is required (or --list)")
     import math
 
+    live = _live_options(args)
+
     if args.duration is not None and math.isfinite(args.duration) and args.duration > 0:
         check_budget("--duration", f"{args.duration:g} s simulated",
                      RUN_BASE_BYTES + RUN_BYTES_PER_S * args.duration,
                      args.duration / RUN_REAL_TIME_FACTOR)
+    if live is not None and args.duration is not None and math.isfinite(args.duration) \
+            and args.duration > 0:
+        check_budget("--duration", f"{args.duration:g} s simulated at --rate {live.rate:g}",
+                     RUN_BASE_BYTES + RUN_BYTES_PER_S * args.duration, args.duration / live.rate)
     params = scenarios.parameters(args.scenario, args.set, args.duration, args.seed)
     if args.fault:
         from .scenarios.faults import parse_fault
@@ -184,6 +204,9 @@ def _run(args, parser) -> int:
     duration = float(params["duration"])
     check_budget("--duration", f"{duration:g} s simulated",
                  RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / RUN_REAL_TIME_FACTOR)
+    if live is not None:
+        check_budget("--duration", f"{duration:g} s simulated at --rate {live.rate:g}",
+                     RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / live.rate)
     from .sim.models import check_models
 
     check_models(("haptic6dof", "crs_a465"))  # before the output folder exists
@@ -214,7 +237,7 @@ def _run(args, parser) -> int:
         from .teleop.run import run_scenario
 
         summary = run_scenario(args.scenario, params, out,
-                               progress=False if args.quiet else None)
+                               progress=False if args.quiet else None, live=live)
     except BaseException as exc:
         _tidy_failed_run(out, args.scenario, created, exc)
         if isinstance(exc, OSError) and not exc.filename:
@@ -224,6 +247,12 @@ def _run(args, parser) -> int:
           f"{summary['wall_time_s']:.1f} s ({summary['real_time_factor']:.2f}x real time); "
           f"max loop-closure violation {summary['closure_violation_max_m']:.2e} m; "
           f"watchdog trips {summary['watchdog_trips']}; log {summary['log']}")
+    pacing = summary.get("pacing")
+    if pacing is not None:
+        lt = pacing["lateness_ms"]
+        print(f"  paced at {pacing['rate']:g}x real time: tick lateness p50 {lt['p50']:.3f} "
+              f"ms, p99 {lt['p99']:.3f} ms, max {lt['max']:.3f} ms; {pacing['late_ticks']} of "
+              f"{pacing['ticks']} ticks late (> {pacing['late_threshold_ms']:g} ms)")
     for f in summary.get("faults", []):
         def at(v):
             return "never" if v is None else f"{v:.3f} s"
@@ -232,6 +261,35 @@ def _run(args, parser) -> int:
               f"{at(f['detected_at'])}, {'safe' if f['safe'] else 'NOT safe'}, recovered "
               f"{at(f['recovered_at'])}")
     return 0
+
+
+def _live_options(args):
+    """The run's ``LiveOptions`` (None without --live and --viewer); UsageError for a bad
+    or orphaned value."""
+    paced = args.live or args.viewer
+    if not paced:
+        for flag, value in (("--rate", args.rate), ("--host", args.host),
+                            ("--port", args.port)):
+            if value is not None:
+                raise UsageError(f"{flag}: only with --live (or --viewer)")
+        return None
+    if not args.live:
+        for flag, value in (("--host", args.host), ("--port", args.port)):
+            if value is not None:
+                raise UsageError(f"{flag}: only with --live (the WebSocket server)")
+    from .live.session import LiveError, LiveOptions, display_problem
+
+    if args.viewer and display_problem():
+        raise LiveError(f"--viewer: {display_problem()}")
+    from .live.server import DEFAULT_HOST, DEFAULT_PORT
+
+    try:
+        return LiveOptions(rate=1.0 if args.rate is None else args.rate, serve=args.live,
+                           host=DEFAULT_HOST if args.host is None else args.host,
+                           port=DEFAULT_PORT if args.port is None else args.port,
+                           viewer=args.viewer)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 def _remove_empty_dir(out, created: bool) -> None:

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ticks import TickLayout
+from .ticks import TickLayout, TopicLayout
 
-__all__ = ["FoxgloveTopics", "SCHEMAS", "encode_log", "decode_log", "parse_message",
-           "round_view", "timestamp_field"]
+__all__ = ["FoxgloveTopics", "FrameBatch", "SCHEMAS", "encode_log", "decode_log",
+           "parse_message", "round_view", "timestamp_field"]
 
 _D = struct.Struct("<d")
 
@@ -131,39 +131,57 @@ def _files(fds: bytes) -> dict[str, bytes]:
     return {parse_message(f)[1][0].decode(): f for f in parse_message(fds).get(1, [])}
 
 
-def _wrench_descriptor_set() -> bytes:
-    """FileDescriptorSet of ``twin.Wrench`` with foxglove-sdk's Vector3 and Timestamp files."""
+def _twin_descriptor_set(name: str, fields) -> bytes:
+    """FileDescriptorSet of message ``twin.NAME`` (file ``twin/NAME.proto``) with
+    foxglove-sdk's Vector3 and Timestamp files: ``fields`` are ``(name, number, type,
+    type_name, repeated)`` (protobuf's FieldDescriptorProto.Type: 1 double, 9 string,
+    11 message)."""
     deps = {**_files(_foxglove_schema("Vector3")), **_files(_foxglove_schema("PoseInFrame"))}
     need = ("google/protobuf/timestamp.proto", "foxglove/Vector3.proto")
 
-    def field(name, number, type_, type_name=""):
-        # FieldDescriptorProto: name 1, number 3, label 4 (optional), type 5, type_name 6,
-        # json_name 10
-        return (_string(1, name) + _tag(3, 0) + varint(number) + _tag(4, 0) + varint(1)
+    def field(name, number, type_, type_name="", repeated=False):
+        # FieldDescriptorProto: name 1, number 3, label 4 (1 optional, 3 repeated), type 5,
+        # type_name 6, json_name 10
+        return (_string(1, name) + _tag(3, 0) + varint(number) + _tag(4, 0)
+                + varint(3 if repeated else 1)
                 + _tag(5, 0) + varint(type_) + (_string(6, type_name) if type_name else b"")
                 + _string(10, "".join(w.capitalize() if i else w
                                       for i, w in enumerate(name.split("_")))))
 
-    message = (_string(1, "Wrench")
-               + _len_field(2, field("timestamp", 1, 11, ".google.protobuf.Timestamp"))
-               + _len_field(2, field("frame_id", 2, 9))
-               + _len_field(2, field("force", 3, 11, ".foxglove.Vector3"))
-               + _len_field(2, field("torque", 4, 11, ".foxglove.Vector3")))
-    file = (_string(1, "twin/Wrench.proto") + _string(2, "twin")
+    message = _string(1, name) + b"".join(_len_field(2, field(*f)) for f in fields)
+    file = (_string(1, f"twin/{name}.proto") + _string(2, "twin")
             + b"".join(_string(3, d) for d in need) + _len_field(4, message)
             + _string(12, "proto3"))
     return b"".join(_len_field(1, deps[d]) for d in need) + _len_field(1, file)
+
+
+def _wrench_descriptor_set() -> bytes:
+    """``twin.Wrench``: timestamp 1, frame_id 2, force 3, torque 4 (foxglove.Vector3)."""
+    return _twin_descriptor_set("Wrench", [
+        ("timestamp", 1, 11, ".google.protobuf.Timestamp"), ("frame_id", 2, 9),
+        ("force", 3, 11, ".foxglove.Vector3"), ("torque", 4, 11, ".foxglove.Vector3")])
+
+
+def _motors_descriptor_set() -> bytes:
+    """``twin.Motors``: timestamp 1, name 2, current 3 (A), voltage 4 (V), counts 5 (all
+    repeated, one per motor, in the order of ``name``)."""
+    return _twin_descriptor_set("Motors", [
+        ("timestamp", 1, 11, ".google.protobuf.Timestamp"), ("name", 2, 9, "", True),
+        ("current", 3, 1, "", True), ("voltage", 4, 1, "", True), ("counts", 5, 1, "", True)])
 
 
 class _Schemas(dict):
     """``{schema name: FileDescriptorSet bytes}``, built on first use (imports foxglove)."""
 
     _names = {"foxglove.PoseInFrame": "PoseInFrame", "foxglove.FrameTransforms":
-              "FrameTransforms", "foxglove.JointStates": "JointStates", "foxglove.Log": "Log"}
+              "FrameTransforms", "foxglove.JointStates": "JointStates", "foxglove.Log": "Log",
+              "foxglove.SceneUpdate": "SceneUpdate"}
 
     def __missing__(self, key: str) -> bytes:
         if key == "twin.Wrench":
             data = _wrench_descriptor_set()
+        elif key == "twin.Motors":
+            data = _motors_descriptor_set()
         elif key in self._names:
             data = _foxglove_schema(self._names[key])
         else:
@@ -307,6 +325,15 @@ class FoxgloveTopics:
                           .double(3, cv + j).double(5, ce + j))
                     tail.sub(2, js)
                 self.topics.append(_Topic(name, "foxglove.JointStates", tail))
+            elif tl.kind == "motors":
+                cols = [layout.column(name, f) for f in ("current", "voltage", "counts")]
+                # repeated doubles written unpacked (one tag each: fixed slots); protobuf
+                # parsers read both forms of a repeated scalar
+                tail = _Template().const(b"".join(_string(2, j) for j in tl.names))
+                for f, c in zip((3, 4, 5), cols, strict=True):
+                    for j in range(len(tl.names)):
+                        tail.double(f, c + j)
+                self.topics.append(_Topic(name, "twin.Motors", tail))
             elif tl.kind == "wrench":
                 cf, ct = layout.column(name, "force"), layout.column(name, "torque")
                 tail = (_Template().const(_string(2, tl.frame)).sub(3, _vector(range(cf, cf + 3)))
@@ -314,7 +341,7 @@ class FoxgloveTopics:
                 self.topics.append(_Topic(name, "twin.Wrench", tail))
             else:
                 raise ValueError(f"{name}: a {tl.kind!r} topic has no Foxglove message here "
-                                 f"(pose, joint_state and wrench topics have)")
+                                 f"(pose, joint_state, motors and wrench topics have)")
         # /tf: one FrameTransform per frame; its tail follows the timestamp field
         self.frames: list[_Template] = []
         for parent, child, translation, rotation in static_frames:
@@ -380,3 +407,36 @@ class FoxgloveTopics:
                                      + row[b[k]:b[k + 1]] for k in frames))
             out.append(msgs)
         return out
+
+
+class FrameBatch:
+    """``foxglove.FrameTransforms`` messages of frames whose poses are computed outside the
+    row (the robots' bodies, ``twin.live.frames``): the same templates as the ``/tf`` of
+    :class:`FoxgloveTopics`, filled from an ``(m, len(frames), 7)`` array.
+
+    Args:
+        frames: ``(parent, child)`` of each transform, in the order of the poses' axis 1.
+    """
+
+    def __init__(self, frames):
+        self.frames = [(str(p), str(c)) for p, c in frames]
+        n = len(self.frames)
+        layout = TickLayout(tuple(_pose_topic(f"/frame/{i}") for i in range(n)))
+        self._fox = FoxgloveTopics(layout, [], (), [(p, c, f"/frame/{i}") for i, (p, c)
+                                                      in enumerate(self.frames)])
+
+    def encode(self, t: np.ndarray, poses: np.ndarray) -> list[bytes]:
+        """One message per time: ``t`` (m,) s, ``poses`` (m, frames, 7): translation (m) and
+        quaternion x y z w of each child in its parent, rounded as :func:`round_view`."""
+        m = len(t)
+        if not self.frames or not m:
+            return [b""] * m if self.frames else []
+        rows = np.empty((m, 1 + 7 * len(self.frames)))
+        rows[:, 0] = t
+        rows[:, 1:] = np.asarray(poses, float).reshape(m, -1)
+        t_ns = np.rint(np.asarray(t, float) * 1e9).astype(np.int64).tolist()
+        return [msgs[0] for msgs in self._fox.encode(rows, t_ns)]
+
+
+def _pose_topic(topic: str) -> TopicLayout:
+    return TopicLayout(topic, "pose", (("pose.position", 3), ("pose.orientation", 4)))

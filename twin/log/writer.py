@@ -56,6 +56,8 @@ from .ticks import TELEOP_LAYOUT, TickLayout
 __all__ = ["RunLogger", "library_versions"]
 
 _NS = 1_000_000_000
+#: The channel of the static scene (``RunLogger(scene=...)``).
+SCENE_TOPIC = "/scene"
 _STATUSES = ("completed", "interrupted", "error")
 
 
@@ -129,8 +131,19 @@ class RunLogger:
             (the first row of each 1/rate interval); 0 or None: none (``/ticks`` and
             ``/events`` only).
         foxglove_topics: the layout topics published (pose topics as PoseInFrame,
-            joint states as JointStates, wrenches as twin.Wrench); None: every pose,
-            joint_state and wrench topic of the layout.
+            joint states as JointStates, motors as twin.Motors, wrenches as twin.Wrench);
+            None: every pose, joint_state and wrench topic of the layout (``twin run``
+            adds ``/master/motors``).
+        scene: a serialized ``foxglove.SceneUpdate`` (the robots' geometry,
+            ``twin.live.scene``), written once on ``/scene`` at t = 0, before the first
+            block; its entities are frame-locked to frames on ``/tf``.
+        derived: Foxglove-facing messages computed from the published rows by the caller's
+            code, on the writer thread (the robots' body frames, the force arrows): objects
+            with ``topic``, ``schema`` (a name in ``twin.log.fox.SCHEMAS``), ``description``
+            and ``messages(rows) -> [bytes]``, one message per published row (``rows``
+            ``(m, width)``, m >= 1), stamped with the row's time.  A ``/tf`` one adds
+            ``foxglove.FrameTransforms`` messages to ``/tf``.  Only with a
+            ``foxglove_rate``.
         max_block: the longest block accepted (s of simulated time, last row minus first):
             what a killed run may lose is at most two blocks.
         compression_level: zstd level of the chunks.
@@ -152,6 +165,8 @@ class RunLogger:
         tf_frames: Sequence[tuple[str, str, str]] = (),
         foxglove_rate: float | None = 100.0,
         foxglove_topics: Sequence[str] | None = None,
+        scene: bytes | None = None,
+        derived: Sequence[Any] = (),
         max_block: float = 0.1,
         compression_level: int = 3,
         search_every: int = 4,
@@ -228,13 +243,33 @@ class RunLogger:
                     if tl.frame:
                         meta["frame"] = tl.frame
                 fox_ids.append(writer.add_channel(topic, "protobuf", schema(sname), meta))
+            derived = list(derived) if self._rate else []
+            derived_ids = []
+            for d in derived:
+                if d.topic == TF_TOPIC:
+                    if not fox.has_tf:
+                        raise ValueError("derived: a /tf producer needs static or tf frames")
+                    derived_ids.append(fox_ids[-1])
+                else:
+                    derived_ids.append(writer.add_channel(d.topic, "protobuf", schema(d.schema), {
+                        "units": "SI", "rate_hz": repr(self._rate),
+                        "description": d.description}))
+            scene_id = None
+            if scene is not None:
+                scene_id = writer.add_channel(SCENE_TOPIC, "protobuf",
+                                              schema("foxglove.SceneUpdate"),
+                                              {"units": "SI", "description": "the robots' and "
+                                               "the scene's geometry, frame-locked to /tf"})
             writer.add_metadata("scenario", scenario)
+            if scene_id is not None:  # before every block: a viewer has it from the start
+                writer.write_chunk([(scene_id, 0, bytes(scene))])
         except BaseException:
             writer.close()
             raise
         try:
             encoder = codec.BlockEncoder(layout, search_every)
-            chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate)
+            chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate,
+                                  list(zip(derived, derived_ids, strict=True)))
             _warm_up(layout, fox, ticks_id, fox_ids, self._rate, search_every)
         except BaseException:
             writer.close()
@@ -581,9 +616,12 @@ class _ChunkBuilder:
     then zstd (no GIL) and one ``os.writev``, so the writer thread holds the GIL for a few
     short Python steps per block."""
 
-    def __init__(self, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int], rate: float):
+    def __init__(self, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int], rate: float,
+                 derived: list | None = None):
         from . import _kernels  # numba: only the writer needs it
 
+        self._derived = derived or []
+        self._last_pub = -1  # last published 1/rate interval, for the derived messages
         self._k = _kernels
         self._fox = fox
         self._ticks_id = ticks_id
@@ -616,8 +654,35 @@ class _ChunkBuilder:
         return self._buf[:end], self._idx[:, :nmsg]
 
     def write(self, writer: McapWriter, state, rows, mode, ref, h, extra) -> None:
+        if self._derived and self._rate:
+            extra = self._derived_messages(rows) + list(extra)
         records, index = self.records(state, rows, mode, ref, h)
+        if self._derived and self._rate:
+            # derived messages on a kernel-built channel (/tf) continue its sequence numbers
+            for cid in {c for _, c in self._derived if c in self._cids.tolist()}:
+                writer._seq[cid] = int(self._seq[cid])
+                self._seq[cid] += sum(1 for c, _, _ in extra if c == cid)
         writer.write_records(records, index, extra, self._k.message_indexes)
+
+    def _derived_messages(self, rows) -> list[tuple[int, int, bytes]]:
+        """The derived producers' messages for the rows the kernel publishes (the same rule:
+        the first row of each 1/rate interval)."""
+        k = np.floor(rows[:, 0] * self._rate + 1e-6).astype(np.int64)
+        pub = np.flatnonzero(k > np.maximum.accumulate(np.concatenate(([self._last_pub],
+                                                                       k[:-1]))))
+        if not pub.size:
+            return []
+        self._last_pub = int(k[pub[-1]])
+        sel = rows[pub]
+        t_ns = np.rint(sel[:, 0] * 1e9).astype(np.int64).tolist()
+        out = []
+        for producer, cid in self._derived:
+            msgs = producer.messages(sel)
+            if len(msgs) != len(t_ns):
+                raise RuntimeError(f"derived {producer.topic}: {len(msgs)} messages for "
+                                   f"{len(t_ns)} published rows")
+            out.extend((cid, tn, bytes(b)) for tn, b in zip(t_ns, msgs, strict=True))
+        return out
 
 
 def _describe_exception(exc: BaseException) -> str:

@@ -1,5 +1,6 @@
 """``twin run SCENARIO``: build the loop, run it headless in blocks of ticks, write
-``DIR/SCENARIO.mcap`` and ``DIR/SCENARIO.summary.json``."""
+``DIR/SCENARIO.mcap`` and ``DIR/SCENARIO.summary.json``; with ``live``, paced to the wall
+clock and served to Foxglove (``twin.live``)."""
 
 from __future__ import annotations
 
@@ -27,8 +28,13 @@ def _progress(done: float, total: float, start: float, stream) -> None:
 
 
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
-                 foxglove_rate: float = 100.0) -> dict:
-    """Run scenario ``name`` with validated ``params``; returns the summary dict."""
+                 foxglove_rate: float = 100.0, live=None) -> dict:
+    """Run scenario ``name`` with validated ``params``; returns the summary dict.
+
+    ``live``: a ``twin.live.session.LiveOptions`` to pace the run to the wall clock and
+    show it (Foxglove server, MuJoCo viewer); the summary then has ``pacing``.  The log
+    has the robots' geometry (``/scene``), body frames (on ``/tf``) and force arrows
+    (``/forces``) whenever it has Foxglove topics (``foxglove_rate`` > 0)."""
     sc = scenarios.get(name)
     cfg, script, push = sc.build(params)
     out_dir = Path(out_dir)
@@ -43,14 +49,32 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                     value=float(f["value"] or 0))
     n = round(cfg.duration / cfg.control_dt)
     status = "completed"
+    frames = static_frames(loop)
+    scene, derived = (_scene(loop), _producers(loop)) if foxglove_rate else (None, [])
+    session = None
     try:  # a summary also when the logger's own start-up (its kernels) is interrupted
-        with RunLogger(mcap_path, meta, static_frames=static_frames(loop),
-                       tf_frames=TF_FRAMES, foxglove_rate=foxglove_rate) as log:
+        if live is not None:
+            from twin.live.session import LiveSession
+
+            session = LiveSession(live, loop, static_frames=frames, tf_frames=TF_FRAMES,
+                                  scene=scene, derived=_producers(loop) if derived else [],
+                                  rate=foxglove_rate or 100.0)
+            if session.server is not None:
+                print(f"twin run: serving {name} on {session.server.url} (Foxglove: Open "
+                      f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
+        with RunLogger(mcap_path, meta, static_frames=frames, tf_frames=TF_FRAMES,
+                       foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
+                       derived=derived) as log:
             done = 0
             while done < n:
                 k = min(BLOCK_TICKS, n - done)
+                if session is not None:
+                    session.wait(float(loop.data.time))  # the block's first tick
                 rows = loop.step(k)
-                log.write_block(rows, loop.pop_events())
+                events = loop.pop_events()
+                log.write_block(rows, events)
+                if session is not None:
+                    session.done(rows, events)
                 done += k
                 if progress and done % 200 < k:
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
@@ -61,14 +85,43 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
         status = "error"
         raise
     finally:
+        if session is not None:
+            session.close()
         if progress:
             sys.stderr.write("\n")
         wall = time.perf_counter() - start
         summary = _summary(name, params, loop, wall, status, mcap_path)
+        if session is not None:
+            summary["pacing"] = session.summary()
         with _signals_held():  # a second Ctrl-C/SIGTERM must not cut the summary off
             write_text_atomic(out_dir / f"{name}.summary.json",
                               json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _topics() -> list[str]:
+    """The log's Foxglove topics: the logger's default and the motors (for the layout's
+    current plots)."""
+    from twin.live import TOPICS
+
+    return list(TOPICS)
+
+
+def _scene(loop: TeleopLoop) -> bytes:
+    """The robots' geometry, a serialized ``foxglove.SceneUpdate`` (``/scene``)."""
+    from twin.live.scene import scene_update
+
+    return scene_update(loop.model)
+
+
+def _producers(loop: TeleopLoop) -> list:
+    """New producers of the body frames (``/tf``) and force arrows (``/forces``): one set
+    per consumer (the log's writer thread, the live server), each with its own MjData."""
+    from twin.live.arrows import ForceArrows
+    from twin.live.frames import BodyFrames
+
+    return [BodyFrames(loop.model, loop.master_sim.prefix, loop.slave_sim.qpos_adr),
+            ForceArrows()]
 
 
 class _signals_held:

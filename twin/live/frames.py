@@ -1,0 +1,113 @@
+"""The robots' body frames on ``/tf``, from the logged joint angles (no simulation).
+
+For each published row: the master's motor angles (``/master/joint_state``) with its
+passive joints closed analytically (``MasterSim.passive_angles``, as the render's replay
+does) and the slave's joint angles (``/slave/joint_state``) go into a private ``MjData``;
+``mj_kinematics`` gives every body's frame; each body is published in its parent body's
+frame (``world`` for the roots), named as ``twin.live.scene.body_frame`` names it, so the
+scene's frame-locked entities move with the logged state.  Also the F/T sensor's frame
+``ft_sensor`` (the ``slave/ft_sensor`` site, in its body), which ``/slave/wrench`` is
+expressed in.  Poses in m and unit quaternions (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin.log.fox import FrameBatch
+from twin.log.ticks import TELEOP_LAYOUT
+
+__all__ = ["BodyFrames", "FT_FRAME"]
+
+#: The frame of the F/T reading (``/slave/wrench``'s frame_id).
+FT_FRAME = TELEOP_LAYOUT.topic("/slave/wrench").frame
+_QM = TELEOP_LAYOUT.column("/master/joint_state", "position")
+_QS = TELEOP_LAYOUT.column("/slave/joint_state", "position")
+
+
+def _conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """conj(a) * b for rows of quaternions w, x, y, z."""
+    aw, ax, ay, az = a[..., 0], -a[..., 1], -a[..., 2], -a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+class BodyFrames:
+    """A ``/tf`` producer for ``RunLogger(derived=...)`` and the live server.
+
+    Args:
+        model: the run's compiled ``MjModel`` (the loop's scene).
+        master_prefix: the master's name prefix in the model (``master/``).
+        slave_qpos: qpos addresses of the slave's J1..J6.
+
+    Owns its ``MjData`` and ``MasterSim`` (the writer thread calls it while the loop runs).
+    """
+
+    topic = "/tf"
+    schema = "foxglove.FrameTransforms"
+    description = "the robots' body frames"
+
+    def __init__(self, model, master_prefix: str, slave_qpos) -> None:
+        import mujoco
+
+        from twin.sim.master import MasterSim
+
+        from .scene import body_frame
+
+        self._mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self._master = master = MasterSim(model, self.data, prefix=master_prefix)
+        self._mq = np.asarray(master.motor_qpos)
+        self._pq = np.asarray(master.passive_qpos)
+        self._sq = np.asarray(slave_qpos)
+        self.bodies = list(range(1, model.nbody))
+        self._parent = np.asarray(model.body_parentid)[self.bodies]
+        frames = [(body_frame(model, int(p)), body_frame(model, b))
+                  for p, b in zip(self._parent, self.bodies, strict=True)]
+        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "slave/ft_sensor")
+        self._ft = None
+        if site >= 0:
+            sb = int(model.site_bodyid[site])
+            frames.append((body_frame(model, sb), FT_FRAME))
+            q = np.asarray(model.site_quat[site], float)
+            self._ft = np.r_[model.site_pos[site], q[1:], q[:1]]
+        self.frames = frames
+        self._batch = FrameBatch(frames)
+        # warm up (the kinematics kernels' first calls load from numba's cache) now, not
+        # at the run's first block
+        row = np.zeros((1, TELEOP_LAYOUT.width))
+        row[0, _QM:_QM + 7] = model.qpos0[self._mq]
+        row[0, _QS:_QS + 6] = model.qpos0[self._sq]
+        self.messages(row)
+
+    def poses(self, rows: np.ndarray) -> np.ndarray:
+        """``(m, frames, 7)``: each frame's translation and quaternion x y z w in its
+        parent, for each row (``(m, TELEOP_LAYOUT.width)``)."""
+        mj, m, d = self._mj, self.model, self.data
+        out = np.empty((len(rows), len(self.frames), 7))
+        b, p = self.bodies, self._parent
+        for i, row in enumerate(rows):
+            qm = row[_QM:_QM + 7]
+            qs = row[_QS:_QS + 6]
+            d.qpos[self._mq] = qm
+            d.qpos[self._pq] = self._master.passive_angles(qm)
+            d.qpos[self._sq] = qs
+            mj.mj_kinematics(m, d)
+            xp, xq, xm = d.xpos, d.xquat, d.xmat.reshape(-1, 3, 3)
+            rel = np.einsum("nji,nj->ni", xm[p], xp[b] - xp[p])  # R_p^T (x_b - x_p)
+            q = _conj_mul(xq[p], xq[b])
+            nb = len(b)
+            out[i, :nb, :3] = rel
+            out[i, :nb, 3:6] = q[:, 1:]
+            out[i, :nb, 6] = q[:, 0]
+            if self._ft is not None:
+                out[i, nb] = self._ft
+        return out
+
+    def messages(self, rows: np.ndarray) -> list[bytes]:
+        """One ``foxglove.FrameTransforms`` per row, stamped with the row's time."""
+        return self._batch.encode(rows[:, 0], self.poses(rows))
