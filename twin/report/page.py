@@ -111,8 +111,10 @@ def sections(runs, ms, arrays, labels):
         if ms[0]["scenario"] == "free-motion":
             runs_a = [(lb, a["tracking"]) for lb, a in zip(labels, arrays, strict=True)]
             items += [("figure", cap, fig) for cap, fig in figures.free_motion(runs_a)]
+        fm = ms[0]["scenario"] == "free-motion"
         out.append(("Tracking: slave /slave/pose against the master mapped into the slave "
-                    "base (/slave/pose_cmd); thesis §6.1, Figures 6.2-6.13", items))
+                    "base (/slave/pose_cmd)" + ("; thesis §6.1, Figures 6.2-6.13" if fm else ""),
+                    items))
     for run, m, label in zip(runs, ms, labels, strict=True):
         if m.get("force_feedback"):
             out.append(_force_feedback(run, m, label))
