@@ -84,28 +84,48 @@ class BodyFrames:
         row[0, _QS:_QS + 6] = model.qpos0[self._sq]
         self.messages(row)
 
+    def _passive(self, Q: np.ndarray) -> np.ndarray:
+        """``MasterSim.passive_angles`` of each row of motor angles ``Q`` (m, 7), with the
+        kinematics' batch calls (the same formulas, one call per block instead of per row)."""
+        kin = self._master.kin
+        fb = kin.fivebar
+        out = np.empty((len(Q), 6))
+        k = 0
+        for qk in (Q[:, 0:3], Q[:, 3:6]):
+            o2, o4 = fb.elbows(qk)
+            tip = fb.forward(qk)
+            u = np.stack([np.zeros(len(Q)), np.cos(qk[:, 0]), np.sin(qk[:, 0])], axis=1)
+            for elbow, q_sh in ((o2, qk[:, 2]), (o4, qk[:, 1])):
+                d = tip - elbow
+                out[:, k] = np.arctan2(np.einsum("ij,ij->i", d, u), d[:, 0]) - q_sh
+                k += 1
+        out[:, 4:] = kin.wrist_angles(Q)[:, 1:]
+        return out
+
     def poses(self, rows: np.ndarray) -> np.ndarray:
         """``(m, frames, 7)``: each frame's translation and quaternion x y z w in its
         parent, for each row (``(m, TELEOP_LAYOUT.width)``)."""
         mj, m, d = self._mj, self.model, self.data
-        out = np.empty((len(rows), len(self.frames), 7))
-        b, p = self.bodies, self._parent
-        for i, row in enumerate(rows):
-            qm = row[_QM:_QM + 7]
-            qs = row[_QS:_QS + 6]
-            d.qpos[self._mq] = qm
-            d.qpos[self._pq] = self._master.passive_angles(qm)
-            d.qpos[self._sq] = qs
+        n = len(rows)
+        Q = np.ascontiguousarray(rows[:, _QM:_QM + 7])
+        P = self._passive(Q)
+        xp, xq, xm = np.empty((n, m.nbody, 3)), np.empty((n, m.nbody, 4)), np.empty(
+            (n, m.nbody, 3, 3))
+        for i in range(n):
+            d.qpos[self._mq] = Q[i]
+            d.qpos[self._pq] = P[i]
+            d.qpos[self._sq] = rows[i, _QS:_QS + 6]
             mj.mj_kinematics(m, d)
-            xp, xq, xm = d.xpos, d.xquat, d.xmat.reshape(-1, 3, 3)
-            rel = np.einsum("nji,nj->ni", xm[p], xp[b] - xp[p])  # R_p^T (x_b - x_p)
-            q = _conj_mul(xq[p], xq[b])
-            nb = len(b)
-            out[i, :nb, :3] = rel
-            out[i, :nb, 3:6] = q[:, 1:]
-            out[i, :nb, 6] = q[:, 0]
-            if self._ft is not None:
-                out[i, nb] = self._ft
+            xp[i], xq[i], xm[i] = d.xpos, d.xquat, d.xmat.reshape(-1, 3, 3)
+        b, p = self.bodies, self._parent
+        nb = len(b)
+        out = np.empty((n, len(self.frames), 7))
+        out[:, :nb, :3] = np.einsum("mnji,mnj->mni", xm[:, p], xp[:, b] - xp[:, p])
+        q = _conj_mul(xq[:, p], xq[:, b])  # R_p^T R_b
+        out[:, :nb, 3:6] = q[..., 1:]
+        out[:, :nb, 6] = q[..., 0]
+        if self._ft is not None:
+            out[:, nb] = self._ft
         return out
 
     def messages(self, rows: np.ndarray) -> list[bytes]:
