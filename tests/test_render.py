@@ -134,6 +134,7 @@ def _mp4_count_and_first(path):
     (["{log}", "--out", "{tmp}/a.mp4", "--fps", "0"], "--fps"),
     (["{log}", "--out", "{tmp}/a.png", "--camera", "nope"], "--camera"),
     (["{log}", "--out", "{tmp}/no/such/dir/a.png"], "--out"),
+    (["{log}", "--out", "{tmp}/a.mp4", "--plot", "bars"], "--plot"),
 ])
 def test_bad_input_exit_2(run_log, tmp_path, capsys, argv, word):
     subs = {"missing": tmp_path / "missing.mcap", "tmp": tmp_path, "log": run_log}
@@ -142,7 +143,9 @@ def test_bad_input_exit_2(run_log, tmp_path, capsys, argv, word):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"twin render: {word}:"), err
     if word == "--camera":
-        assert "overview, master_closeup, slave_closeup" in err
+        assert "split, overview, master_closeup, slave_closeup" in err
+    if word == "--plot":
+        assert "auto, error, force, none" in err
     if argv[2].endswith(".avi"):
         assert ".mp4, .gif, .png" in err
     assert not any(tmp_path.glob("a.*"))

@@ -1,4 +1,4 @@
-"""``twin render RUN.mcap --out FILE [--camera NAME] [--fps F] [--width W --height H]``.
+"""``twin render RUN.mcap --out FILE [--camera NAME] [--plot KIND] [--fps F] [--width W]...``.
 
 Wiring (twin/cli.py): ``add_parser(sub)`` on the ``twin`` sub-parsers, and
 ``return run(args)`` when ``args.command == "render"``.  Also runnable alone:
@@ -27,9 +27,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_log", metavar="RUN", help="the run's .mcap log")
     p.add_argument("--out", required=True, metavar="FILE",
-                   help="output: .mp4 (libx264), .gif or .png (a sheet of key frames)")
-    p.add_argument("--camera", default="overview",
-                   help="scene camera: overview (default), master_closeup, slave_closeup")
+                   help="output: .mp4 (libx264) or .gif, each with NAME.thumb.png beside it, "
+                        "or .png (a sheet of key frames)")
+    p.add_argument("--camera", default="split",
+                   help="split (default: master and slave close-ups side by side) or one "
+                        "scene camera as defined: overview, master_closeup, slave_closeup")
+    p.add_argument("--plot", default="auto",
+                   help="strip under the video: auto (default: force with force feedback, "
+                        "else position error), error, force, none")
     p.add_argument("--fps", default="15", help="frames per simulated second (default 15)")
     p.add_argument("--width", default="640", help="frame width in pixels (default 640)")
     p.add_argument("--height", default="480", help="frame height in pixels (default 480)")
@@ -96,7 +101,7 @@ def run(args) -> int:
         with _notices():
             info = render_run(args.run_log, args.out, camera=args.camera, fps=fps,
                               width=width, height=height, keyframes=keyframes,
-                              shadows=not args.no_shadows,
+                              shadows=not args.no_shadows, plot=args.plot,
                               progress=None if args.quiet else progress)
     except RenderError as exc:
         print(f"twin render: {exc}", file=sys.stderr)
@@ -107,7 +112,8 @@ def run(args) -> int:
     print(f"render: {info['frames']} frames ({info['width']}x{info['height']}, "
           f"{info['camera']}) of {info['simulated_s']:.2f} s simulated in "
           f"{info['wall_time_s']:.1f} s ({info['render_fps']:.1f} frames/s; setup "
-          f"{info['setup_s']:.1f} s) -> {info['out']}")
+          f"{info['setup_s']:.1f} s) -> {info['out']}"
+          + (f" (thumbnail {info['thumbnail']})" if info["thumbnail"] else ""))
     return 0
 
 

@@ -5,7 +5,9 @@ table height from ``metadata["scenario"]["parameters"]``) and, for a time ``t``,
 logged state into ``mjData``: the master's motor angles (``/master/joint_state``, loops
 closed analytically by ``MasterSim.set_motor_angles``) and the slave's joint angles
 (``/slave/joint_state``), then ``mj_forward``.  ``mj_step`` is never called, so what is
-drawn is what was logged, sample for sample (the latest sample at or before ``t``).  A
+drawn is what was logged, sample for sample (the latest sample at or before ``t``).  The
+F/T reading is not given before the sensor's tare ends (``t_tare``, the report's rule,
+:func:`twin.report.tare.tare_end`): until then it reads the tool's weight.  A
 truncated log (a killed run) is replayed up to where it ends, with a
 ``twin.log.reader.LogTruncatedWarning`` saying so; a damaged one raises ``LogError``.
 """
@@ -48,10 +50,12 @@ class Replay:
     Attributes:
         run: the :class:`twin.log.Run`; scene: the :class:`twin.sim.scene.Scene`.
         t_start, t_end: the time span of the joint-state logs (s).
+        t_tare: the first tared ``/slave/wrench`` sample's time (s).
     """
 
     def __init__(self, mcap_path):
         from twin.log.reader import LogError, LogTruncatedWarning, read_run
+        from twin.report.tare import tare_end
         from twin.sim.scene import Scene, TableSpec
 
         self.path = Path(mcap_path)
@@ -84,6 +88,19 @@ class Replay:
             self.scene = Scene.load()
         self.t_start = float(min(self._tm[0], self._ts[0]))
         self.t_end = float(max(self._tm[-1], self._ts[-1]))
+        self.t_tare = float(tare_end(run)["t_s"])
+
+    def force_peaks(self) -> tuple[float, float]:
+        """The largest logged master force and tared F/T reading (N; 0 without a log)."""
+        peaks = []
+        for series, t_min in ((self._fm, -np.inf), (self._fs, self.t_tare - 1e-9)):
+            if series is None:
+                peaks.append(0.0)
+                continue
+            f = np.linalg.norm(series[1][series[0] >= t_min], axis=1)
+            f = f[np.isfinite(f)]
+            peaks.append(float(f.max()) if len(f) else 0.0)
+        return peaks[0], peaks[1]
 
     def _force_series(self, topic):
         if topic not in self.run.topics:
@@ -127,8 +144,8 @@ class Replay:
     def forces(self, t: float) -> Forces:
         """The logged forces at ``t`` in the world frame, with their points of application:
         the master's rendered force (``/master/wrench_cmd``, base frame {B}) at the stylus
-        site, the slave's F/T reading (``/slave/wrench``, sensor frame) at the tool site.
-        Call after :meth:`apply` (uses the current poses)."""
+        site, the slave's F/T reading (``/slave/wrench``, sensor frame) at the tool site
+        (None before ``t_tare``).  Call after :meth:`apply` (uses the current poses)."""
         sc, d = self.scene, self.scene.data
         master = slave = None
         if self._fm is not None:
@@ -136,7 +153,7 @@ class Replay:
             if np.all(np.isfinite(f)):
                 R = sc.master.T_world_base()[:3, :3]
                 master = (d.site_xpos[sc.master.site_stylus].copy(), R @ f)
-        if self._fs is not None:
+        if self._fs is not None and t >= self.t_tare - 1e-9:
             f = self._fs[1][_latest(self._fs[0], t)]
             if np.all(np.isfinite(f)):
                 R = d.site_xmat[sc.slave.site_ft].reshape(3, 3)
