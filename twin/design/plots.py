@@ -247,26 +247,8 @@ def workspace(report: dict, out) -> list[str]:
 
 
 def datasheet(report: dict, out) -> list[str]:
-    """Force and torque of the prototype beside the reference devices."""
-    out = Path(out)
-    rows = report["rows"]
-    names = [r["device"] for r in rows]
-    force = [r["force"] for r in rows]
-    torque = [(r["torque"] or np.nan) * 1000 for r in rows]
-    fig = _figure(10, 4.2)
-    ax = fig.add_subplot(1, 2, 1)
-    y = np.arange(len(rows))
-    ax.barh(y, force, color=["C3"] + ["C0"] * (len(rows) - 1))
-    ax.barh([0], [rows[0]["force_continuous"]], color="C1", label="continuous (guaranteed)")
-    ax.set_yticks(y, names, fontsize=8)
-    ax.set_xlabel("max force (N)")
-    ax.legend(fontsize=8)
-    ax = fig.add_subplot(1, 2, 2)
-    ax.barh(y, torque, color=["C3"] + ["C0"] * (len(rows) - 1))
-    ax.barh([0], [rows[0]["torque_continuous"] * 1000], color="C1")
-    ax.set_xscale("log")
-    ax.set_yticks(y, [""] * len(rows))
-    ax.set_xlabel("max torque (mN m, log; omega.6: none)")
-    fig.suptitle("guaranteed in every direction over the dexterous box (ours) vs published "
-                 "maxima (CHAI3D device classes)", fontsize=9)
-    return [_save(fig, out, "datasheet.png")]
+    """Force and torque of the prototype beside the reference devices, with its resolution,
+    GII and workspace (:mod:`twin.design.datasheet_plot`)."""
+    from .datasheet_plot import save
+
+    return save(report, out)
