@@ -80,9 +80,10 @@ class FrameRenderer:
         self.scales = {"master": nice_scale(ARROW_FRACTION * extents["master"], fm),
                        "slave": nice_scale(ARROW_FRACTION * extents["slave"], fs)}
         vis = replay.model.vis.global_
-        # The offscreen buffer must hold the largest pane (the scene sets 1280x720).
-        vis.offwidth = max(vis.offwidth, max(p.width for p in self.panes))
-        vis.offheight = max(vis.offheight, ph)
+        # The offscreen buffer holds the largest pane, and no more: the scene's 1280x720
+        # (4x multisampled) buffer costs each render about 10 % more on llvmpipe.
+        vis.offwidth = max(p.width for p in self.panes)
+        vis.offheight = ph
         for p in self.panes:
             p.renderer = mujoco.Renderer(replay.model, height=ph, width=p.width)
             p.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
