@@ -174,7 +174,11 @@ def test_saturation_in_the_tare_window_is_tared_again(tmp_path):
     s, rows, _ = _run(tmp_path / "b", "force-feedback", ["ft-saturate@0.06-0.1"], duration=0.6)
     ft = L.column("/slave/wrench", "force")
     late = rows[:, 0] >= 0.4  # after the new tare, before the first push
-    assert np.abs(rows[late, ft:ft + 6] - clean[late, ft:ft + 6]).max() < 0.5  # N (noise)
+    # the same offset: a tare over clipped (65 N) samples would be tens of N off.  Means,
+    # not samples: either run's slave may dither by a master count (0.28 mm of command,
+    # +-0.6 N of inertial load on the sensor) where the other does not
+    offset = (rows[late, ft:ft + 6] - clean[late, ft:ft + 6]).mean(axis=0)
+    assert np.abs(offset[:3]).max() < 0.05 and np.abs(offset[3:]).max() < 0.005  # N, N m
     assert s["faults"][0]["detected_at"] == pytest.approx(0.06)
 
 

@@ -17,6 +17,10 @@ from hypothesis.extra import numpy as hnp
 
 from twin._jit import njit
 from twin.hardware import (
+    FORCE_RANGE,
+    FORCE_RESOLUTION,
+    TORQUE_RANGE,
+    TORQUE_RESOLUTION,
     DriveBank,
     EncoderBank,
     ForceTorqueSensor,
@@ -563,6 +567,53 @@ def test_ft_tare_leaves_the_drift_since_the_tare():
     np.testing.assert_allclose(s.read(-TOOL_WEIGHT, 70.0).wrench, 60 * drift, atol=1e-14)
     s.clear_tare()
     np.testing.assert_allclose(s.read(-TOOL_WEIGHT, 0.0).wrench, TOOL_WEIGHT + bias, atol=1e-15)
+
+
+def _quantised_and_ideal(seed: int):
+    std = np.array([0.05, 0.05, 0.05, 5e-4, 5e-4, 5e-4])
+    bias = np.array([0.2, 0.2, 0.2, 0.0, 0.0, 0.0])
+    kw = dict(noise_std=std, bias=bias)
+    q = ForceTorqueSensor.slave(**kw, rng=np.random.default_rng(seed),
+                                force_resolution=FORCE_RESOLUTION,
+                                torque_resolution=TORQUE_RESOLUTION)
+    c = ForceTorqueSensor.slave(**kw, rng=np.random.default_rng(seed))
+    return q, c
+
+
+def test_ft_resolution_gives_whole_counts_within_half_a_step_of_the_ideal_reading():
+    res = np.array([FORCE_RESOLUTION] * 3 + [TORQUE_RESOLUTION] * 3)
+    # the ranges are whole numbers of counts, so a clipped reading is a whole count too
+    assert FORCE_RANGE / FORCE_RESOLUTION == 33280 and TORQUE_RANGE / TORQUE_RESOLUTION == 40960
+    q, c = _quantised_and_ideal(5)
+    rng = np.random.default_rng(0)
+    loads = rng.uniform(-3, 3, (400, 6)) * np.array([1, 1, 1, 0.05, 0.05, 0.05])
+    q.tare(100)
+    c.tare(100)
+    for k, load in enumerate(loads):
+        rq = q.read(-TOOL_WEIGHT - load, k * 1e-3).wrench
+        rc = c.read(-TOOL_WEIGHT - load, k * 1e-3).wrench  # the same noise draws
+        counts = rq / res
+        np.testing.assert_array_equal(counts, np.round(counts))  # exact binary fractions
+        # half a step for the sample; after the tare, the offset differs by up to one more
+        # step (the window's mean of rounded samples, half a step, rounded again, half)
+        assert (np.abs(rq - rc) <= (1.5 if k >= 100 else 0.5) * res + 1e-12).all()
+    counts = q.offset / res
+    np.testing.assert_array_equal(counts, np.round(counts))
+    q.tare(samples=loads[:3])  # added at once: still whole counts
+    np.testing.assert_array_equal(q.offset / res, np.round(q.offset / res))
+    big = q.read(-TOOL_WEIGHT - np.array([100.0, 0, 0, 0, 0, 9.0]), 1.0)
+    assert big.saturated[[0, 5]].all()
+    assert (big.wrench[[0, 5]] + q.offset[[0, 5]] == [FORCE_RANGE, TORQUE_RANGE]).all()
+
+
+def test_ft_without_resolution_is_continuous():
+    s = ForceTorqueSensor.slave()
+    assert (s.resolution == 0).all()
+    load = np.array([0.1234567, 0, 0, 0, 0, 0.0012345])
+    assert s.read(-TOOL_WEIGHT - load, 0.0).wrench[[0, 5]] == pytest.approx(
+        (TOOL_WEIGHT + load)[[0, 5]], abs=1e-15)
+    with pytest.raises(ValueError, match="^force_resolution"):
+        ForceTorqueSensor(force_resolution=-1e-3)
 
 
 def test_ft_rejects_bad_input():

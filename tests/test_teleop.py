@@ -361,6 +361,29 @@ def test_pushing_the_tool_is_felt_at_the_master():
     np.testing.assert_allclose(DEV.jacobian(q).T @ applied, w, atol=2e-3 * 0.4 + 1e-4)
 
 
+def test_no_force_is_rendered_before_the_tare_and_readings_are_whole_counts():
+    """The tare window opens at ``tare_at`` and averages TARE_SAMPLES readings; its last
+    sample is still read untared (the tool's weight, ~4 N), so the master renders nothing
+    up to and including it, and the slave's feedback from the tick after.  Every reading is
+    a whole number of the sensor's counts (FORCE_RESOLUTION, TORQUE_RESOLUTION)."""
+    from twin.hardware import FORCE_RESOLUTION, TARE_SAMPLES, TORQUE_RESOLUTION
+
+    cfg = LoopConfig(duration=0.3, master=MasterConfig(force_scale=0.02))
+    loop = TeleopLoop(cfg, _hold_script(DEV.home_pose), None)
+    rows = np.vstack([loop.run(50).copy() for _ in range(6)])  # run() reuses its buffer
+    t = rows[:, 0]
+    ft = rows[:, TELEOP_LAYOUT.column("/slave/wrench", "force"):][:, :6]
+    w = rows[:, TELEOP_LAYOUT.column("/master/wrench_cmd", "force"):][:, :6]
+    first_tared = cfg.tare_at + TARE_SAMPLES * cfg.control_dt  # the window's ticks after
+    untared = t < first_tared - 1e-9
+    assert np.abs(ft[untared & (t >= cfg.tare_at), 2]).min() > 3.0  # the weight, untared
+    assert (w[untared] == 0).all()
+    assert np.abs(ft[~untared, :3]).max() < 0.5  # tared: noise (0.05 N) and the arm's motion
+    assert np.abs(w[~untared]).max() > 0  # and rendered from then on
+    res = np.array([FORCE_RESOLUTION] * 3 + [TORQUE_RESOLUTION] * 3)
+    np.testing.assert_array_equal(ft / res, np.round(ft / res))
+
+
 @pytest.mark.parametrize("args, msg", [
     (["run", "idle", "--set", "nosuch=1"], "nosuch: unknown key"),
     (["run", "idle", "--set", "offset_x=abc"], "offset_x: expected float"),

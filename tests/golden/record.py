@@ -1,10 +1,16 @@
 """Record the golden logs of the parity test (tests/test_parity.py).
 
-Each case runs a scenario for 2 s through ``twin run``'s own code path and stores every
-numeric field of every topic at its full logged rate, plus the events, in
-``tests/golden/CASE.npz``.  The goldens were recorded from main before the compiled loop
-replaced the Python one (commit 563e1c4); re-record only when a change of behaviour is
-intended, and say in the commit which topics changed and why.
+Each case runs a scenario for 2 s and stores every numeric field of the ten topics of the
+original log format at the full 1 kHz rate, plus ``/tf``, in ``tests/golden/CASE.npz``.
+The goldens were first recorded from main before the compiled loop replaced the Python one
+(commit 563e1c4, through ``twin run`` and its format-1 log: this file's ``log_arrays`` in
+commit 297e3a9); re-record only when a change of behaviour is intended, and say in the
+commit which topics changed and why.  A re-recording runs the loop itself (``rows_arrays``) and writes the same keys in
+the same layout (the ``/tf`` of the two moving frames stamped 1 ms late, every 20 ticks,
+as format 1 did) and the loop's events, without the header stamps that nothing reads.
+
+History: 563e1c4 (format 1, the Python loop); the F/T sensor's whole counts and the
+rendered force's start at the first tared sample (every topic downstream of /slave/wrench).
 
     python tests/golden/record.py [CASE ...]
 """
@@ -13,7 +19,6 @@ from __future__ import annotations
 
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,42 +36,63 @@ CASES = {
 }
 
 
-def log_arrays(path) -> dict[str, np.ndarray]:
-    """``{"TOPIC|FIELD": array}`` of every numeric series of a run log, plus ``/tf`` frames
-    (``/tf|PARENT>CHILD|translation`` ...) and ``events`` (JSON text)."""
-    from twin.log import read_run
-
-    run = read_run(path)
-    out: dict[str, np.ndarray] = {}
-    for topic in run.topics:
-        if topic == "/events":
-            continue
-        if topic == "/tf":
-            for parent, child in (("world", "master_base"), ("world", "slave_base"),
-                                  ("master_base", "stylus"), ("slave_base", "tool")):
-                for key, v in run.tf_series(parent, child).items():
-                    out[f"/tf|{parent}>{child}|{key}"] = v
-            continue
-        for key, v in run.series(topic).items():
-            out[f"{topic}|{key}"] = np.asarray(v)
-    out["events"] = np.array(json.dumps(run.events()))
-    return out
+#: The fields of format 1's ten per-tick topics (what the parity test compares).
+FORMAT1 = {
+    "/master/joint_state": ("position", "velocity", "effort"),
+    "/master/motors": ("current", "voltage", "counts"),
+    "/master/pose": ("pose.position", "pose.orientation"),
+    "/master/wrench_cmd": ("force", "torque"),
+    "/slave/pose_cmd": ("pose.position", "pose.orientation"),
+    "/slave/pose_ref": ("pose.position", "pose.orientation"),
+    "/slave/pose": ("pose.position", "pose.orientation"),
+    "/slave/joint_state": ("position", "velocity", "effort"),
+    "/slave/wrench": ("force", "torque"),
+    "/closure": ("violation_max",),
+}
+#: Format 1's moving /tf frames and the topic of their pose; 50 Hz, stamped 1 ms late.
+TF1 = {("master_base", "stylus"): "/master/stylus", ("slave_base", "tool"): "/slave/pose"}
+TF_EVERY = 20
 
 
-def run_case(name: str, out_dir: Path) -> Path:
+def rows_arrays(name: str) -> dict[str, np.ndarray]:
+    """The case's 2 s of loop rows in the golden layout (see the module docstring)."""
     from twin import scenarios
-    from twin.teleop.run import run_scenario
+    from twin.log.ticks import TELEOP_LAYOUT
+    from twin.teleop.loop import BLOCK_TICKS, TeleopLoop
 
     scenario, sets = CASES[name]
-    params = scenarios.parameters(scenario, sets)
-    summary = run_scenario(scenario, params, out_dir / name, progress=False)
-    return Path(summary["log"])
+    cfg, script, push = scenarios.get(scenario).build(scenarios.parameters(scenario, sets))
+    loop = TeleopLoop(cfg, script, push)
+    n, out, events = round(cfg.duration / cfg.control_dt), [], []
+    while n > 0:
+        k = min(n, BLOCK_TICKS)
+        out.append(loop.run(k).copy())
+        events += [list(e) for e in loop.pop_events()]
+        n -= k
+    rows = np.concatenate(out)
+    t = np.round(rows[:, 0] * 1e9) / 1e9  # format 1 stamped integer nanoseconds
+    arrays: dict[str, np.ndarray] = {}
+    for topic, fields in FORMAT1.items():
+        arrays[f"{topic}|t"] = t.copy()
+        for f in fields:
+            c = TELEOP_LAYOUT.column(topic, f)
+            width = dict(next(tl for tl in TELEOP_LAYOUT.topics if tl.topic == topic).fields)[f]
+            v = rows[:, c:c + width]
+            v = v[:, 0] if width == 1 else v
+            arrays[f"{topic}|{f}"] = v.astype(np.int64) if f == "counts" else v.copy()
+    k = np.arange(0, len(t), TF_EVERY)
+    for (parent, child), topic in TF1.items():
+        c = TELEOP_LAYOUT.column(topic, "pose.position")
+        arrays[f"/tf|{parent}>{child}|t"] = np.round((t[k] + 1e-3) * 1e9) / 1e9
+        arrays[f"/tf|{parent}>{child}|translation"] = rows[k, c:c + 3].copy()
+        arrays[f"/tf|{parent}>{child}|rotation"] = rows[k, c + 3:c + 7].copy()
+    arrays["events"] = np.array(json.dumps(events))
+    return arrays
 
 
 def main(names: list[str]) -> None:
     for name in names or list(CASES):
-        with tempfile.TemporaryDirectory() as tmp:
-            arrays = log_arrays(run_case(name, Path(tmp)))
+        arrays = rows_arrays(name)
         np.savez_compressed(HERE / f"{name}.npz", **arrays)
         print(f"{name}: {len(arrays)} arrays -> {HERE / (name + '.npz')}")
 

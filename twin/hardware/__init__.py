@@ -41,7 +41,15 @@ from .encoders import (
     MOTOR_NAMES,
     EncoderBank,
 )
-from .ft_sensor import FORCE_RANGE, TARE_SAMPLES, TORQUE_RANGE, ForceTorqueSensor, FTReading
+from .ft_sensor import (
+    FORCE_RANGE,
+    FORCE_RESOLUTION,
+    TARE_SAMPLES,
+    TORQUE_RANGE,
+    TORQUE_RESOLUTION,
+    ForceTorqueSensor,
+    FTReading,
+)
 from .motors import MASTER_PEAK_CURRENT, MASTER_TYPES, MotorBank, RmsCurrentMonitor
 
 __all__ = [
@@ -54,6 +62,7 @@ __all__ = [
     "FIT_80W",
     "FIT_90W",
     "FORCE_RANGE",
+    "FORCE_RESOLUTION",
     "FTReading",
     "ForceTorqueSensor",
     "MASTER_CALIBRATION_DEG",
@@ -69,5 +78,6 @@ __all__ = [
     "RmsCurrentMonitor",
     "TARE_SAMPLES",
     "TORQUE_RANGE",
+    "TORQUE_RESOLUTION",
     "kernels",
 ]

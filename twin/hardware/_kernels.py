@@ -91,12 +91,13 @@ Kernels (units SI: rad, A, V, N, N m, s):
     (6,) saturated); advances an open tare window.  ``noise`` is 6 standard normals drawn by
     the caller (zeros for an ideal sensor).  Returns the number of clipped axes, ERR_NONFINITE
     (raw) or ERR_ARGUMENT (``t`` not finite).
-``ft_tare_start(state, n)``, ``ft_tare_add(state, mean)``, ``ft_clear_tare(state)``
+``ft_tare_start(state, n)``, ``ft_tare_add(params, state, mean)``, ``ft_clear_tare(state)``
     Open an ``n``-sample tare window; add ``mean`` (6,) to the offset at once; forget the
     offset.  The last two close an open window.
 
-    ``ForceTorqueSensor.kernel_params``: float64 (4, 6), rows FT_RANGE (N, N m), FT_STD
-    (noise standard deviation), FT_BIAS, FT_DRIFT (per s).
+    ``ForceTorqueSensor.kernel_params``: float64 (5, 6), rows FT_RANGE (N, N m), FT_STD
+    (noise standard deviation), FT_BIAS, FT_DRIFT (per s), FT_RES (resolution: readings and
+    the tare offset are whole multiples of it; 0 = continuous).
     ``ForceTorqueSensor.kernel_state``: float64 (14,), [FT_OFFSET:FT_OFFSET+6] tare offset,
     [FT_SUM:FT_SUM+6] sum of the window's readings so far, [FT_LEFT] samples left in the
     window (0: none open), [FT_LENGTH] length of the last window opened.
@@ -140,7 +141,7 @@ DRV_ROWS = 11
 # rows of RmsCurrentMonitor.kernel_params
 RMS_TAU, RMS_LIM2 = 0, 1
 # rows of ForceTorqueSensor.kernel_params, and slots of its kernel_state
-FT_RANGE, FT_STD, FT_BIAS, FT_DRIFT = 0, 1, 2, 3
+FT_RANGE, FT_STD, FT_BIAS, FT_DRIFT, FT_RES = 0, 1, 2, 3, 4
 FT_OFFSET, FT_SUM, FT_LEFT, FT_LENGTH = 0, 6, 12, 13
 FT_STATE_SIZE = 14
 
@@ -470,6 +471,7 @@ def ft_read(params, state, raw, t, noise, wrench, saturated) -> int:
             n_sat += 1
         else:
             saturated[j] = False
+        v = _ft_quantise(v, float(params[FT_RES, j]))  # the converter's whole counts
         wrench[j] = v - float(state[FT_OFFSET + j])
         if taring:
             state[FT_SUM + j] = float(state[FT_SUM + j]) + v
@@ -479,8 +481,19 @@ def ft_read(params, state, raw, t, noise, wrench, saturated) -> int:
         if state[FT_LEFT] == 0.0:
             length = float(state[FT_LENGTH])
             for j in range(6):
-                state[FT_OFFSET + j] = float(state[FT_SUM + j]) / length
+                state[FT_OFFSET + j] = _ft_quantise(float(state[FT_SUM + j]) / length,
+                                                    float(params[FT_RES, j]))
     return n_sat
+
+
+@njit
+def _ft_quantise(v, res):
+    """``v`` to the nearest whole multiple of ``res`` (ties upward); ``res`` = 0: ``v``.  A
+    tare offset in whole counts keeps tared readings whole counts, as a sensor that tares in
+    its own counts does."""
+    if res > 0.0:
+        return math.floor(v / res + 0.5) * res
+    return v
 
 
 @njit
@@ -496,13 +509,14 @@ def ft_tare_start(state, n) -> int:
 
 
 @njit
-def ft_tare_add(state, mean) -> int:
-    """Add ``mean`` (6,) to the tare offset at once; close an open window."""
+def ft_tare_add(params, state, mean) -> int:
+    """Add ``mean`` (6,) to the tare offset at once (to whole counts); close an open window."""
     for j in range(6):
         if not math.isfinite(float(mean[j])):
             return ERR_NONFINITE
     for j in range(6):
-        state[FT_OFFSET + j] = float(state[FT_OFFSET + j]) + float(mean[j])
+        state[FT_OFFSET + j] = _ft_quantise(float(state[FT_OFFSET + j]) + float(mean[j]),
+                                            float(params[FT_RES, j]))
     state[FT_LEFT] = 0.0
     return OK
 

@@ -10,19 +10,23 @@ simulator wrench.  At rest it reads the tool's weight (pointing down); after :me
 an external force F pushed on the tool reads +F.
 
 Per sample, in this order: ``-raw + bias + drift * t + noise``, clipped to the range (the
-transducer saturates on its total load, tool weight and bias included), then the tare offset
-is subtracted.  Order of the six axes: [Fx, Fy, Fz, Tx, Ty, Tz] (N, N m).
+transducer saturates on its total load, tool weight and bias included), rounded to the
+resolution (the converter's whole counts; the tare offset is whole counts too), then the
+tare offset is subtracted.  Order of the six axes: [Fx, Fy, Fz, Tx, Ty, Tz] (N, N m).
 
 Numbers: force range +-65 N (§6.2.2, "meant to be used to measure medium forces, up to
 65 N"); torque range +-5 N m is an estimate (the thesis gives none; 65 N with 5 N m is the
-pairing of commercial six-axis sensors of that class).  Noise, bias and drift default to zero
-(ideal): the thesis only says the sensor "is not sensitive to small forces".
+pairing of commercial six-axis sensors of that class).  Noise, bias, drift and resolution
+default to zero (ideal): the thesis only says the sensor "is not sensitive to small forces".
+The teleoperation loop gives it noise, a bias and :data:`FORCE_RESOLUTION` /
+:data:`TORQUE_RESOLUTION` (``twin.teleop.loop.LoopConfig``).
 
 The arithmetic runs in the kernels ``ft_read``, ``ft_tare_start``, ``ft_tare_add`` and
 ``ft_clear_tare`` of ``twin.hardware._kernels`` on ``ForceTorqueSensor.kernel_params`` (rows
-range, noise std, bias, drift) and ``ForceTorqueSensor.kernel_state`` (tare offset, window
-sum, samples left, window length).  The noise is an input of ``ft_read``: :meth:`read` draws
-``rng.standard_normal(6)`` for it on every call of a noisy sensor (and nothing otherwise).
+range, noise std, bias, drift, resolution) and ``ForceTorqueSensor.kernel_state`` (tare
+offset, window sum, samples left, window length).  The noise is an input of ``ft_read``:
+:meth:`read` draws ``rng.standard_normal(6)`` for it on every call of a noisy sensor (and
+nothing otherwise).
 """
 
 from __future__ import annotations
@@ -42,6 +46,17 @@ FORCE_RANGE = 65.0
 
 #: Torque range (N m), every torque axis: an estimate (see the module docstring).
 TORQUE_RANGE = 5.0
+
+#: Resolution of the slave sensor's force readings (N): an estimate.  The thesis names
+#: neither the sensor nor its converter; a 16-bit converter over +-65 N gives 65 / 2^15 =
+#: 1.98 mN, and this is the nearest power of two below it (2^-9 N = 1.95 mN): readings are
+#: then exact binary fractions, which the log stores in a few bits (docs/logging.md, Cost).
+#: The range is a whole number of counts (33,280).
+FORCE_RESOLUTION = 2.0 ** -9
+
+#: Resolution of the torque readings (N m): an estimate, as :data:`FORCE_RESOLUTION`: 16 bits
+#: over +-5 N m is 0.153 mN m, rounded down to 2^-13 N m = 0.122 mN m (40,960 counts).
+TORQUE_RESOLUTION = 2.0 ** -13
 
 #: Default length of a tare window: 100 samples = 0.1 s at the 1 kHz control rate (§7.1),
 #: which averages the noise on the stored offset down by 10x.
@@ -85,10 +100,14 @@ class ForceTorqueSensor:
             time t is ``bias + drift * t``.
         rng: a ``numpy.random.Generator``, required when any ``noise_std`` > 0; the same
             seed and the same inputs give the same readings.
+        force_resolution: step of the force readings (N), scalar or one per force axis;
+            readings and the tare offset are whole multiples of it (0: continuous).
+        torque_resolution: step of the torque readings (N m), likewise.
 
     Attributes:
         range: clip level of each of the six axes.
-        kernel_params: the kernels' constants, float64 (4, 6), read-only (``_kernels``).
+        resolution: step of each of the six axes (0: continuous).
+        kernel_params: the kernels' constants, float64 (5, 6), read-only (``_kernels``).
         kernel_state: the kernels' state, float64 (14,): tare offset, window sum, samples
             left, window length.
     """
@@ -96,10 +115,14 @@ class ForceTorqueSensor:
     def __init__(self, *, force_range: ArrayLike = FORCE_RANGE,
                  torque_range: ArrayLike = TORQUE_RANGE, noise_std: ArrayLike = 0.0,
                  bias: ArrayLike = 0.0, drift: ArrayLike = 0.0,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, force_resolution: ArrayLike = 0.0,
+                 torque_resolution: ArrayLike = 0.0) -> None:
         fr = _v.spec("force_range", force_range, 3, positive=True)
         tr = _v.spec("torque_range", torque_range, 3, positive=True)
         self.range = _v.frozen(np.concatenate([fr, tr]))
+        fq = _v.spec("force_resolution", force_resolution, 3, nonnegative=True)
+        tq = _v.spec("torque_resolution", torque_resolution, 3, nonnegative=True)
+        self.resolution = _v.frozen(np.concatenate([fq, tq]))
         self.noise_std = _v.spec("noise_std", noise_std, 6, nonnegative=True)
         self.bias = _v.spec("bias", bias, 6)
         self.drift = _v.spec("drift", drift, 6)
@@ -109,22 +132,25 @@ class ForceTorqueSensor:
         if self._noisy and rng is None:
             raise ValueError("rng: a numpy.random.Generator is required when noise_std > 0")
         self.rng = rng
-        #: Constants of the kernels, float64 (4, 6), read-only: rows ``_kernels.FT_RANGE``
-        #: (N, N m), ``FT_STD``, ``FT_BIAS`` and ``FT_DRIFT`` (per s).
-        self.kernel_params = _v.frozen([self.range, self.noise_std, self.bias, self.drift])
+        #: Constants of the kernels, float64 (5, 6), read-only: rows ``_kernels.FT_RANGE``
+        #: (N, N m), ``FT_STD``, ``FT_BIAS``, ``FT_DRIFT`` (per s) and ``FT_RES``.
+        self.kernel_params = _v.frozen([self.range, self.noise_std, self.bias, self.drift,
+                                        self.resolution])
         #: State of the kernels, float64 (14,): [0:6] tare offset, [6:12] the open window's
         #: sum, [12] samples left in it (0: none), [13] its length.  Mutated in place.
         self.kernel_state = np.zeros(_k.FT_STATE_SIZE)
 
     @classmethod
     def slave(cls, *, noise_std: ArrayLike = 0.0, bias: ArrayLike = 0.0, drift: ArrayLike = 0.0,
-              rng: np.random.Generator | None = None) -> ForceTorqueSensor:
+              rng: np.random.Generator | None = None, force_resolution: ArrayLike = 0.0,
+              torque_resolution: ArrayLike = 0.0) -> ForceTorqueSensor:
         """The slave's wrist sensor: +-65 N (§6.2.2), +-5 N m (estimate)."""
-        return cls(noise_std=noise_std, bias=bias, drift=drift, rng=rng)
+        return cls(noise_std=noise_std, bias=bias, drift=drift, rng=rng,
+                   force_resolution=force_resolution, torque_resolution=torque_resolution)
 
     def __repr__(self) -> str:
         return (f"ForceTorqueSensor(range={self.range.tolist()}, "
-                f"noise_std={self.noise_std.tolist()})")
+                f"noise_std={self.noise_std.tolist()}, resolution={self.resolution.tolist()})")
 
     @property
     def noisy(self) -> bool:
@@ -188,7 +214,7 @@ class ForceTorqueSensor:
             s = np.reshape(_v.samples("samples", samples, 6), (-1, 6))
             if not s.shape[0]:
                 raise ValueError("samples: expected at least one reading, got none")
-            _k.ft_tare_add(self.kernel_state, s.mean(axis=0))
+            _k.ft_tare_add(self.kernel_params, self.kernel_state, s.mean(axis=0))
             return
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n: expected a positive number of samples, got {n!r}")

@@ -213,7 +213,8 @@ def _ft(run, tare: dict):
 
 def sensor_mapping(run, ft, windows=None) -> dict | None:
     """The sensor-to-master axis mapping of the run (``twin.report.axes``): the code's
-    product on the mean tool orientation (over ``windows``, else the run), checked against
+    product on the mean tool orientation (over ``windows``, else, or when the run ends
+    before them, over the run), checked against
     the log by the rotation fitted from sensed to rendered force over the samples above
     CONTACT_FORCE_MIN."""
     pose, wc = _series(run, "/slave/pose"), _series(run, "/master/wrench_cmd")
@@ -222,6 +223,10 @@ def sensor_mapping(run, ft, windows=None) -> dict | None:
     sel = np.ones(len(pose["t"]), bool)
     if windows:
         sel = np.any([(pose["t"] >= a) & (pose["t"] <= b) for a, b in windows], axis=0)
+        if not sel.any():  # a run that ends before its first push: the whole run's mean
+            sel[:] = True
+    if not sel.any():
+        return None
     R = rotations(pose["pose.orientation"][sel]).mean(axis=0)
     U, _, Vt = np.linalg.svd(R)  # the mean of rotations, projected back onto SO(3)
     fs = fm = None

@@ -167,7 +167,8 @@ TK_FT_SAT = 64  # the F/T sample saturated
 TK_RESIDUAL_BAD = 65  # the master's closure residual exceeded its limit
 TK_RAISED = 66  # the teleoperation controller raised (no commands)
 TK_HELD = 67  # the master reading was rejected: torques off, the slave held
-TK_SIZE = 68
+TK_FT_TARED = 68  # the F/T sample was read under a finished tare (no window open before it)
+TK_SIZE = 69
 
 # columns of the row
 _C_MJ = _L.column("/master/joint_state", "position")
@@ -281,6 +282,9 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
         ls[LS_RETARE] = 0.0
     tk[TK_FT_SAT] = 0.0
     tk[TK_FT_FRESH] = 1.0
+    # a window's last sample is still read under the old offset (ft_read applies the new one
+    # from the next read): only a sample read with no window open is tared
+    tk[TK_FT_TARED] = 1.0 if ls[LS_TARED] != 0.0 and ft_s[FT_LEFT] == 0.0 else 0.0
     if _fault(flt, FAULT_FT_DROPOUT, t) >= 0:  # no new sample: the last one again
         tk[TK_FT_FRESH] = 0.0
         for i in range(6):
@@ -332,7 +336,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         tk[TK_HELD] = 1.0
     else:
         # the slave wrench at the tool point, rotated into {B}
-        sensing = ft_s[FT_LEFT] == 0.0 and t >= lp[LP_TARE_AT] and _all_finite(ft)
+        sensing = tk[TK_FT_TARED] != 0.0 and _all_finite(ft)
         if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
             crs_forward(sgeom, qs, T_s)
             R_s = np.ascontiguousarray(T_s[:3, :3])

@@ -37,7 +37,14 @@ import numpy as np
 from twin.controllers.mapping import TeleopMap
 from twin.controllers.master import MasterConfig, MasterController
 from twin.controllers.slave import SlaveConfig, SlaveController
-from twin.hardware import DriveBank, EncoderBank, ForceTorqueSensor, MotorBank
+from twin.hardware import (
+    FORCE_RESOLUTION,
+    TORQUE_RESOLUTION,
+    DriveBank,
+    EncoderBank,
+    ForceTorqueSensor,
+    MotorBank,
+)
 from twin.hardware.ft_sensor import TARE_SAMPLES
 from twin.log.ticks import TELEOP_LAYOUT
 from twin.scenarios.faults import FAULT_KINDS as _TAKES_CHANNEL
@@ -110,6 +117,8 @@ class LoopConfig:
     table: TableSpec = field(default_factory=TableSpec)
     ft_noise: float = 0.05  # N (torque noise is this times 0.01 m), estimate of a 65 N sensor
     ft_bias: float = 0.2  # N, constant offset removed by the tare
+    #: Step of the F/T readings (N, N m): estimates (twin.hardware.ft_sensor)
+    ft_resolution: tuple[float, float] = (FORCE_RESOLUTION, TORQUE_RESOLUTION)
     tare_at: float = 0.05  # s: tare the F/T sensor after this settling time
     command_period: float = 0.001  # s: the slave receives a new set-point this often
     #: Wall-clock budget of one controller tick (s); exceeding it counts as a missed tick
@@ -160,7 +169,8 @@ class TeleopLoop:
         self.motors = MotorBank.master()
         noise = [cfg.ft_noise] * 3 + [cfg.ft_noise * 0.01] * 3
         self.ft = ForceTorqueSensor.slave(noise_std=noise, bias=[cfg.ft_bias] * 3 + [0.0] * 3,
-                                          rng=self.rng)
+                                          rng=self.rng, force_resolution=cfg.ft_resolution[0],
+                                          torque_resolution=cfg.ft_resolution[1])
         self.slave_step = 2 * math.pi / SLAVE_COUNTS_PER_REV
         # Controllers.
         self.map = TeleopMap(scale=cfg.position_scale)
