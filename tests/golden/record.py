@@ -5,9 +5,10 @@ original log format at the full 1 kHz rate, plus ``/tf``, in ``tests/golden/CASE
 The goldens were first recorded from main before the compiled loop replaced the Python one
 (commit 563e1c4, through ``twin run`` and its format-1 log: this file's ``log_arrays`` in
 commit 297e3a9); re-record only when a change of behaviour is intended, and say in the
-commit which topics changed and why.  A re-recording runs the loop itself (``rows_arrays``) and writes the same keys in
-the same layout (the ``/tf`` of the two moving frames stamped 1 ms late, every 20 ticks,
-as format 1 did) and the loop's events, without the header stamps that nothing reads.
+commit which topics changed and why.  A re-recording runs the loop itself (``rows_arrays``)
+and writes the same keys in the same layout (the ``/tf`` of the two moving frames stamped
+1 ms late, every 20 ticks, as format 1 did) and the loop's events, without the header
+stamps that nothing reads.
 
 History: 563e1c4 (format 1, the Python loop); the F/T sensor's whole counts and the
 rendered force's start at the first tared sample (every topic downstream of /slave/wrench).
