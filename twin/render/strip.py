@@ -42,11 +42,16 @@ TEXT_RGB = (30, 30, 30)
 SHARE = 0.25
 
 
+#: px: the lowest strip that holds a legend row, axes and a tick row in a legible font;
+#: frames under MIN_HEIGHT / SHARE (192 px) high get no strip.
+MIN_HEIGHT = 48
+
+
 def strip_height(frame_height: int, kind: str) -> int:
-    """Pixel rows of the strip in a frame ``frame_height`` high (even; 0 for ``none``)."""
-    if kind == "none":
-        return 0
-    return max(48, 2 * round(SHARE * frame_height / 2))
+    """Pixel rows of the strip in a frame ``frame_height`` high (even; 0 for ``none`` or a
+    frame too low to hold one)."""
+    h = 2 * round(SHARE * frame_height / 2)
+    return 0 if kind == "none" or h < MIN_HEIGHT else h
 
 
 @dataclass

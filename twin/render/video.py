@@ -60,6 +60,8 @@ class FrameRenderer:
 
         self.replay, self.camera, self.width, self.height = replay, camera, width, height
         kind = choose_kind(replay.run, plot)
+        if strip_height(height, kind) == 0:
+            kind = "none"
         self.pane_height = height - strip_height(height, kind)
         ph = self.pane_height
         times = views.fit_times(replay)
