@@ -441,7 +441,7 @@ def test_foxglove_rate_and_topics_are_configurable(tmp_path):
     with pytest.raises(ValueError, match="not a pose topic"):
         RunLogger(tmp_path / "c.mcap", tf_frames=[("a", "b", "/closure")])
     with pytest.raises(ValueError, match="no Foxglove message"):
-        RunLogger(tmp_path / "d.mcap", foxglove_topics=["/master/motors"])
+        RunLogger(tmp_path / "d.mcap", foxglove_topics=["/closure"])
 
 
 def test_mcap_s_own_readers_read_the_file(tmp_path):

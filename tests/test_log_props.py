@@ -224,9 +224,13 @@ def test_salvage_reads_the_intact_prefix_of_any_damaged_file(sim_log, scratch, f
 
 
 def _chunks(path):
+    """The chunks that hold tick blocks, in file order (a run's log starts with one that
+    holds only the static /scene)."""
     with open(path, "rb") as f:
-        return sorted(make_reader(f).get_summary().chunk_indexes,
-                      key=lambda c: c.chunk_start_offset)
+        summary = make_reader(f).get_summary()
+    ticks = next(c.id for c in summary.channels.values() if c.topic == "/ticks")
+    return sorted((c for c in summary.chunk_indexes if ticks in c.message_index_offsets),
+                  key=lambda c: c.chunk_start_offset)
 
 
 def test_a_lost_block_in_the_middle_is_damage_not_a_shorter_log(sim_log, scratch):

@@ -184,8 +184,10 @@ def test_recover_a_killed_twin_run(tmp_path):
 def test_recover_a_damaged_file_keeps_the_blocks_before_the_damage(sim_log, whole, tmp_path):
     rows = whole[0]
     with open(sim_log, "rb") as f:
-        chunks = sorted(make_reader(f).get_summary().chunk_indexes,
-                        key=lambda c: c.chunk_start_offset)
+        summary = make_reader(f).get_summary()
+    ticks = next(c.id for c in summary.channels.values() if c.topic == "/ticks")
+    chunks = sorted((c for c in summary.chunk_indexes if ticks in c.message_index_offsets),
+                    key=lambda c: c.chunk_start_offset)  # tick blocks (not the /scene one)
     data = bytearray(sim_log.read_bytes())
     c = chunks[3]
     data[c.chunk_start_offset + c.chunk_length - 3] ^= 0x01

@@ -13,6 +13,7 @@ import numpy as np
 
 from twin import scenarios
 from twin._outputs import write_text_atomic
+from twin.live.session import LiveOptions
 from twin.log import RunLogger
 
 from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
@@ -28,7 +29,7 @@ def _progress(done: float, total: float, start: float, stream) -> None:
 
 
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
-                 foxglove_rate: float = 100.0, live=None) -> dict:
+                 foxglove_rate: float = 100.0, live: LiveOptions | None = None) -> dict:
     """Run scenario ``name`` with validated ``params``; returns the summary dict.
 
     ``live``: a ``twin.live.session.LiveOptions`` to pace the run to the wall clock and
