@@ -414,3 +414,25 @@ def test_a_local_cluster_by_address(tmp_path):
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait()
+
+
+@pytest.mark.parametrize("name", ["free-motion", "force-feedback"])
+def test_metrics_in_memory_equal_the_log_s(name, tmp_path):
+    """A sweep run whose log is not kept writes none: the report's metrics computed on its
+    rows in memory are those of the same run's log, value for value."""
+    from twin import scenarios
+    from twin.report import compute_metrics
+    from twin.teleop.run import RowsSink, run_scenario
+
+    p = scenarios.parameters(name, duration=0.6, seed=4)
+    s_log = run_scenario(name, p, tmp_path / "log", progress=False)
+    sink = RowsSink()
+    s_mem = run_scenario(name, p, tmp_path / "mem", progress=False, sink=sink)
+    assert s_mem["log"] is None and not (tmp_path / "mem" / f"{name}.mcap").exists()
+    from_log, in_mem = compute_metrics(s_log["log"]), compute_metrics(sink.run())
+    assert from_log.pop("source") == s_log["log"] and in_mem.pop("source") == "<memory>"
+    assert json.dumps(in_mem, sort_keys=True) == json.dumps(from_log, sort_keys=True)
+    timing = {"wall_time_s", "real_time_factor", "controller_time_us", "log"}
+    assert {k: v for k, v in s_mem.items() if k not in timing} == \
+        {k: v for k, v in s_log.items() if k not in timing}
+

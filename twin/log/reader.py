@@ -121,6 +121,31 @@ class Run:
         self._events: list[tuple[float, str, str]] = []
         self._rows: np.ndarray | None = None
 
+    @classmethod
+    def from_rows(cls, rows: np.ndarray, metadata: dict[str, dict[str, Any]],
+                  events: Iterable[tuple[float, str, str]] = (),
+                  layout: TickLayout | None = None) -> Run:
+        """A run held in memory, as :func:`read_run` gives a finished log of it: the rows
+        (``(N, layout.width)`` float64, copied, read-only), the metadata records
+        (``scenario``, ``run_end``) and the events; no file (``path`` is ``<memory>``), no
+        ``/tf`` or other Foxglove channel.  What a study that keeps no logs computes its
+        metrics on (``twin.sweep``)."""
+        from .ticks import TELEOP_LAYOUT
+
+        run = cls(Path("<memory>"))
+        run.layout = layout or TELEOP_LAYOUT
+        rows = np.array(rows, dtype=np.float64, copy=True)
+        if rows.ndim != 2 or rows.shape[1] != run.layout.width:
+            raise ValueError(f"rows: expected (N, {run.layout.width}), got {rows.shape}")
+        rows.flags.writeable = False
+        run._rows = rows
+        run.metadata = {k: dict(v) for k, v in metadata.items()}
+        run._events = sorted(((float(t), str(lv), str(tx)) for t, lv, tx in events),
+                             key=lambda e: e[0])
+        run.topics = [tl.topic for tl in run.layout.topics] + [EVENTS_TOPIC]
+        run.complete = True
+        return run
+
     @property
     def status(self) -> str:
         return str(self.metadata.get("run_end", {}).get("status", "unfinished"))

@@ -17,13 +17,15 @@ __all__ = ["build_report", "compute_metrics", "run_labels"]
 
 
 def compute_metrics(mcap_path) -> dict:
-    """The metrics of the run in ``mcap_path`` (what ``build_report`` writes to metrics.json)."""
-    from twin.log import read_run
+    """The metrics of the run in ``mcap_path`` (what ``build_report`` writes to metrics.json),
+    or of a ``twin.log.Run`` already read or held in memory (``Run.from_rows``)."""
+    from twin.log import Run, read_run
 
     from . import metrics
 
-    m, _ = metrics.compute(read_run(mcap_path))
-    m["source"] = str(mcap_path)
+    run = mcap_path if isinstance(mcap_path, Run) else read_run(mcap_path)
+    m, _ = metrics.compute(run)
+    m["source"] = str(run.path)
     return m
 
 

@@ -87,21 +87,24 @@ def _test_failure(params: dict) -> None:
 def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> dict:
     """One run, in the calling process: its status, error, summary, report metrics (when
     ``need_report``), MCAP bytes (when ``keep_log``), wall time and worker.  Runs in a
-    temporary folder that is removed after."""
-    from twin.teleop.run import run_scenario
+    temporary folder that is removed after.  A run whose log is not kept writes none: its
+    rows stay in memory (``twin.teleop.RowsSink``) and the report's metrics are computed on
+    them, the same as on the log (``test_metrics_in_memory_equal_the_log_s``)."""
+    from twin.teleop.run import RowsSink, run_scenario
 
     tmp = Path(tempfile.mkdtemp(prefix="twin-sweep-"))
     t0 = time.perf_counter()
     began = time.time()  # the wall clock: comparable between the processes of a machine
     out: dict = {"status": "error", "error": None, "summary": None, "report": None,
                  "mcap": None}
+    sink = None
     try:
         try:
             _test_failure(params)
-            # a log that is not kept needs no Foxglove topics (the metrics read /ticks):
-            # less work for the writer thread, which shares the cores with the workers
-            out["summary"] = run_scenario(scenario, params, tmp, progress=False,
-                                          foxglove_rate=100.0 if keep_log else 0.0)
+            # a log that is not kept is not written: no encoding, compression or writer
+            # thread to share the cores with the other workers
+            sink = None if keep_log else RowsSink()
+            out["summary"] = run_scenario(scenario, params, tmp, progress=False, sink=sink)
             out["status"] = out["summary"]["status"]
         except Exception as exc:  # noqa: BLE001 - the run fails, the sweep goes on
             out["error"] = _one_line(exc)
@@ -117,7 +120,7 @@ def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> d
                 from twin.report import compute_metrics
 
                 try:
-                    out["report"] = compute_metrics(log)
+                    out["report"] = compute_metrics(log if sink is None else sink.run())
                 except Exception as exc:  # noqa: BLE001
                     out["status"], out["error"] = "error", f"report: {_one_line(exc)}"
             if keep_log:

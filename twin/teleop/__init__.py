@@ -11,10 +11,11 @@ from .loop import (
     TeleopLoop,
     static_frames,
 )
-from .run import run_scenario
+from .run import RowsSink, run_scenario
 from .safety import Watchdog, watchdog_check
 
 __all__ = [
-    "BLOCK_TICKS", "LoopConfig", "Push", "SLAVE_COUNTS_PER_REV", "SPEED_EVENT_TICKS",
-    "TF_FRAMES", "TeleopLoop", "Watchdog", "run_scenario", "static_frames", "watchdog_check",
+    "BLOCK_TICKS", "LoopConfig", "Push", "RowsSink", "SLAVE_COUNTS_PER_REV",
+    "SPEED_EVENT_TICKS", "TF_FRAMES", "TeleopLoop", "Watchdog", "run_scenario",
+    "static_frames", "watchdog_check",
 ]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,8 @@ import numpy as np
 from twin import scenarios
 from twin._outputs import write_text_atomic
 from twin.live.session import LiveOptions
-from twin.log import RunLogger
+from twin.log import Run, RunLogger
+from twin.log.ticks import TELEOP_LAYOUT
 
 from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
 
@@ -28,9 +30,43 @@ def _progress(done: float, total: float, start: float, stream) -> None:
     stream.flush()
 
 
+class RowsSink:
+    """Where a run's blocks go instead of its MCAP log (``run_scenario(..., sink=...)``):
+    every row and event kept in memory, :meth:`run` a ``twin.log.Run`` of them, as
+    ``read_run`` would read the log.  For studies that keep no logs (``twin sweep``): no
+    encoding, no compression, no writer thread."""
+
+    def __init__(self) -> None:
+        self._rows: list[np.ndarray] = []
+        self._events: list[tuple[float, str, str]] = []
+        self.meta: dict = {}
+
+    def __enter__(self) -> RowsSink:
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        return False
+
+    def write_block(self, rows: np.ndarray,
+                    events: Sequence[tuple[float, str, str]] = ()) -> None:
+        self._rows.append(np.array(rows))  # the loop reuses its buffer
+        self._events.extend(events)
+
+    def run(self, status: str = "completed") -> Run:
+        """The run so far, its ``run_end`` record saying ``status``."""
+        rows = np.concatenate(self._rows) if self._rows else np.empty((0, TELEOP_LAYOUT.width))
+        end = {"status": status, "reason": None,
+               "t_end": float(rows[-1, 0]) if len(rows) else None, "rows": len(rows)}
+        return Run.from_rows(rows, {"scenario": self.meta, "run_end": end}, self._events)
+
+
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
-                 foxglove_rate: float = 100.0, live: LiveOptions | None = None) -> dict:
+                 foxglove_rate: float = 100.0, live: LiveOptions | None = None,
+                 sink: RowsSink | None = None) -> dict:
     """Run scenario ``name`` with validated ``params``; returns the summary dict.
+
+    ``sink``: keep the rows in memory there instead of writing ``DIR/SCENARIO.mcap`` (the
+    summary's ``log`` is then None; ``foxglove_rate`` and ``live`` do not apply).
 
     ``live``: a ``twin.live.session.LiveOptions`` to pace the run to the wall clock and
     show it (Foxglove server, MuJoCo viewer); the summary then has ``pacing``.  The log
@@ -40,9 +76,11 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     cfg, script, push = sc.build(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    mcap_path = out_dir / f"{name}.mcap"
+    mcap_path = out_dir / f"{name}.mcap" if sink is None else None
     progress = sys.stderr.isatty() if progress is None else progress
     meta = {"scenario": name, "seed": params["seed"], "parameters": params}
+    if sink is not None:
+        sink.meta, foxglove_rate, live = meta, 0.0, None
     start = time.perf_counter()
     loop = TeleopLoop(cfg, script, push)
     for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
@@ -63,9 +101,10 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
             if session.server is not None:
                 print(f"twin run: serving {name} on {session.server.url} (Foxglove: Open "
                       f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
-        with RunLogger(mcap_path, meta, static_frames=frames, tf_frames=TF_FRAMES,
-                       foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
-                       derived=derived) as log:
+        with sink if sink is not None else RunLogger(
+                mcap_path, meta, static_frames=frames, tf_frames=TF_FRAMES,
+                foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
+                derived=derived) as log:
             done = 0
             while done < n:
                 k = min(BLOCK_TICKS, n - done)
@@ -156,7 +195,7 @@ def _summary(name, params, loop, wall, status, mcap_path) -> dict:
         "scenario": name,
         "status": status,
         "parameters": params,
-        "log": str(mcap_path),
+        "log": str(mcap_path) if mcap_path is not None else None,
         "simulated_time_s": sim_time,
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else None,
