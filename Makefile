@@ -40,9 +40,13 @@ demo: $(STAMP)
 	      cat $${p#*:}/demo.log; done; pids=""; fi; \
 	done; for p in $$pids; do wait $${p%%:*} || { cat $${p#*:}/demo.log; exit 1; }; \
 	  cat $${p#*:}/demo.log; done
+	$(BIN)/twin report renders/free-motion-none/free-motion.mcap \
+	  renders/free-motion-sigmoid/free-motion.mcap --out renders/free-motion-overlay/report
 	$(BIN)/twin design datasheet --json renders/design/datasheet.json --out renders/design
-	@echo; echo "Outputs under renders/: check.json; per run DIR/NAME.mcap (open in Foxglove),"
-	@echo "DIR/report/report.html and metrics.json, DIR/NAME.mp4; design/datasheet.*"
+	@echo; echo "Outputs under renders/: check.json; per run DIR/NAME.mcap (open in Foxglove"
+	@echo "with docs/foxglove/twin-layout.json), DIR/report/report.html and metrics.json,"
+	@echo "DIR/NAME.mp4 and DIR/NAME.thumb.png; free-motion-overlay/report/ (both smoothing"
+	@echo "modes in one figure set); design/datasheet.*"
 	@$(BIN)/python -m twin.report.summary renders
 
 bench: $(STAMP)

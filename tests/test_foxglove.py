@@ -21,7 +21,7 @@ from twin.log.fox import round_view
 from twin.log.mcapfile import scan
 from twin.log.ticks import TELEOP_LAYOUT as L
 from twin.sim.scene import Scene
-from twin.teleop.run import run_scenario
+from twin.teleop.run import DERIVED_EVERY, run_scenario
 
 
 @pytest.fixture(scope="module")
@@ -149,8 +149,11 @@ def test_body_frames_on_tf_carry_the_simulated_poses(run, model):
     tf = _messages(run, "/tf")
     ents = _messages(run, "/scene")[0][1].entities
     pub = run.rows()[run.published()]
-    assert len({t for t, _ in tf}) == len(pub)  # every published row, body frames included
-    row = pub[len(pub) // 2]
+    assert len({t for t, _ in tf}) == len(pub)  # every published row has its /tf
+    body = run.rows()[run.published(every=DERIVED_EVERY)]  # and every third the body frames
+    assert len({t for t, m in tf if len(m.transforms) > 4}) == len(body)
+    assert 3 * len(body) == pytest.approx(len(pub), abs=3)
+    row = body[len(body) // 2]
     frames = _tf_at(tf, int(round(row[0] * 1e9)))
     for e in ents:  # every entity's frame reaches the world through /tf
         if e.frame_id != "world":
@@ -174,7 +177,7 @@ def test_body_frames_on_tf_carry_the_simulated_poses(run, model):
 
 def test_force_arrows_follow_the_logged_forces(run):
     msgs = _messages(run, "/forces")
-    pub = run.rows()[run.published()]
+    pub = run.rows()[run.published(every=DERIVED_EVERY)]
     assert len(msgs) == len(pub)
     drawn = 0
     for (t, m), row in zip(msgs, pub, strict=True):

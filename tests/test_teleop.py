@@ -393,10 +393,38 @@ def test_no_force_is_rendered_before_the_tare_and_readings_are_whole_counts():
     (["run", "idle", "--set", "novalue"], "--set: expected key=value"),
     (["run", "idle", "--set", "duration=nan"], "duration: must be a finite number"),
     (["run", "free-motion", "--set", "amp_x=inf"], "amp_x: must be a finite number"),
+    (["run", "idle", "--foxglove-rate", "nan"], "--foxglove-rate: expected 0 to 1000"),
+    (["run", "idle", "--foxglove-rate", "-1"], "--foxglove-rate: expected 0 to 1000"),
+    (["run", "idle", "--foxglove-rate", "1001"], "--foxglove-rate: expected 0 to 1000"),
 ])
 def test_bad_scenario_parameters_exit_2(args, msg, capsys, tmp_path):
     assert cli.main(args + ["--out", str(tmp_path)]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_foxglove_rate_sets_the_copies_and_zero_leaves_the_full_rate_rows(tmp_path):
+    """--foxglove-rate 50: the poses copied at 50 rows per simulated second, the body frames
+    and arrows (every third published row) at 50/3; 0: only /ticks and /events, the same
+    rows as at 100."""
+    from twin.teleop.run import DERIVED_EVERY
+
+    rows = {}
+    for rate in (50, 0, 100):
+        out = tmp_path / str(rate)
+        assert cli.main(["run", "free-motion", "--duration", "0.6", "--quiet", "--out",
+                         str(out), "--foxglove-rate", str(rate)]) == 0
+        run = read_run(out / "free-motion.mcap")
+        rows[rate] = run.rows()
+        if rate == 0:
+            assert set(run.channels) == {"/ticks", "/events"}
+            continue
+        assert len(run.raw("/slave/pose")) == round(0.6 * rate)
+        assert len(run.raw("/forces")) == len(run.published(every=DERIVED_EVERY)) == \
+            math.ceil(round(0.6 * rate) / DERIVED_EVERY)
+    timing = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
+    for rate in (50, 0):  # every value of every tick but the wall-clock timing
+        a, b = np.delete(rows[rate], timing, axis=1), np.delete(rows[100], timing, axis=1)
+        np.testing.assert_array_equal(a, b)
 
 
 def test_unwritable_out_dir_exit_2(capsys, tmp_path):

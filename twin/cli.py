@@ -134,6 +134,9 @@ def _parser():
                    help="script a fault, e.g. encoder-stuck:A2@0.2-0.4 (repeatable; kinds in "
                         "docs/teleop.md)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--foxglove-rate", type=float, default=100.0, metavar="HZ",
+                   help="rows per simulated second copied to the log's Foxglove topics "
+                        "(default 100; 0: none, only the full-rate /ticks and /events)")
     lv = r.add_argument_group("live view (docs/teleop.md, Live view)")
     lv.add_argument("--live", action="store_true",
                     help="pace the run to the wall clock and serve it to Foxglove over "
@@ -183,6 +186,10 @@ def _run(args, parser) -> int:
     import math
 
     live = _live_options(args)
+    fr = args.foxglove_rate
+    if not (math.isfinite(fr) and 0 <= fr <= 1000):
+        raise UsageError(f"--foxglove-rate: expected 0 to 1000 rows per simulated second "
+                         f"(the loop's 1 kHz at most), got {fr:g}")
 
     if args.duration is not None and math.isfinite(args.duration) and args.duration > 0:
         check_budget("--duration", f"{args.duration:g} s simulated",
@@ -237,7 +244,8 @@ def _run(args, parser) -> int:
         from .teleop.run import run_scenario
 
         summary = run_scenario(args.scenario, params, out,
-                               progress=False if args.quiet else None, live=live)
+                               progress=False if args.quiet else None, live=live,
+                               foxglove_rate=fr)
     except BaseException as exc:
         _tidy_failed_run(out, args.scenario, created, exc)
         if isinstance(exc, OSError) and not exc.filename:

@@ -268,15 +268,18 @@ class Run:
             out[name] = np.array(v)
         return out
 
-    def published(self) -> np.ndarray:
+    def published(self, every: int = 1) -> np.ndarray:
         """Indices of the rows published on the Foxglove-facing topics (``/tf``, the poses,
-        ...): the first row of each 1/``foxglove_rate`` interval, the writer's rule."""
+        ...): the first row of each 1/``foxglove_rate`` interval, the writer's rule; with
+        ``every`` > 1 those whose interval index is a multiple of it (the rows of derived
+        messages written with ``derived_every``: ``/forces``, the body frames)."""
         t = self.rows()[:, 0]
         rate = float(self.channel_metadata.get(TICKS_TOPIC, {}).get("foxglove_rate", "0"))
         if not rate or not len(t):
             return np.zeros(0, dtype=np.intp)
         k = np.floor(t * rate + 1e-6).astype(np.int64)
-        return np.flatnonzero(k > np.concatenate(([-1], k[:-1])))
+        pub = np.flatnonzero(k > np.concatenate(([-1], k[:-1])))
+        return pub[k[pub] % every == 0] if every > 1 else pub
 
     def tf_series(self, parent: str, child: str) -> dict[str, np.ndarray]:
         """``{"t": (N,), "translation": (N, 3), "rotation": (N, 4) x, y, z, w}`` of the

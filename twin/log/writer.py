@@ -140,10 +140,13 @@ class RunLogger:
         derived: Foxglove-facing messages computed from the published rows by the caller's
             code, on the writer thread (the robots' body frames, the force arrows): objects
             with ``topic``, ``schema`` (a name in ``twin.log.fox.SCHEMAS``), ``description``
-            and ``messages(rows) -> [bytes]``, one message per published row (``rows``
-            ``(m, width)``, m >= 1), stamped with the row's time.  A ``/tf`` one adds
+            and ``messages(rows) -> [bytes]``, one message per row given (``rows``
+            ``(m, width)``, m >= 1: published rows, every ``derived_every``-th), stamped
+            with the row's time.  A ``/tf`` one adds
             ``foxglove.FrameTransforms`` messages to ``/tf``.  Only with a
             ``foxglove_rate``.
+        derived_every: the derived messages are made of every ``derived_every``-th published
+            row (those whose 1/rate interval index is a multiple of it: ``Run.published``).
         max_block: the longest block accepted (s of simulated time, last row minus first):
             what a killed run may lose is at most two blocks.
         compression_level: zstd level of the chunks.
@@ -167,6 +170,7 @@ class RunLogger:
         foxglove_topics: Sequence[str] | None = None,
         scene: bytes | None = None,
         derived: Sequence[Any] = (),
+        derived_every: int = 1,
         max_block: float = 0.1,
         compression_level: int = 3,
         search_every: int = 4,
@@ -184,6 +188,10 @@ class RunLogger:
         self._width = layout.width
         self._max_block = float(max_block)
         self._rate = float(foxglove_rate or 0.0)
+        if isinstance(derived_every, bool) or not isinstance(derived_every, int) \
+                or derived_every < 1:
+            raise ValueError(f"derived_every: expected a whole number >= 1, got "
+                             f"{derived_every!r}")
         static_frames = [(str(p), str(c), [float(v) for v in tr], [float(v) for v in q])
                          for p, c, tr, q in static_frames]
         for p, c, tr, q in static_frames:
@@ -252,7 +260,7 @@ class RunLogger:
                     derived_ids.append(fox_ids[-1])
                 else:
                     derived_ids.append(writer.add_channel(d.topic, "protobuf", schema(d.schema), {
-                        "units": "SI", "rate_hz": repr(self._rate),
+                        "units": "SI", "rate_hz": repr(self._rate / derived_every),
                         "description": d.description}))
             scene_id = None
             if scene is not None:
@@ -269,7 +277,7 @@ class RunLogger:
         try:
             encoder = codec.BlockEncoder(layout, search_every)
             chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate,
-                                  list(zip(derived, derived_ids, strict=True)))
+                                  list(zip(derived, derived_ids, strict=True)), derived_every)
             _warm_up(layout, fox, ticks_id, fox_ids, self._rate, search_every)
         except BaseException:
             writer.close()
@@ -617,7 +625,7 @@ class _ChunkBuilder:
     short Python steps per block."""
 
     def __init__(self, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int], rate: float,
-                 derived: list | None = None):
+                 derived: list | None = None, derived_every: int = 1):
         from . import _kernels  # numba: only the writer needs it
 
         self._derived = derived or []
@@ -626,6 +634,7 @@ class _ChunkBuilder:
         self._fox = fox
         self._ticks_id = ticks_id
         self._rate = float(rate) if fox_ids else 0.0
+        self._every = derived_every
         self._cids = np.array(fox_ids, dtype=np.int64)
         self._n_channels = max([ticks_id, *fox_ids]) + 16
         self._seq = np.zeros(self._n_channels + 1, dtype=np.int64)
@@ -666,13 +675,17 @@ class _ChunkBuilder:
 
     def _derived_messages(self, rows) -> list[tuple[int, int, bytes]]:
         """The derived producers' messages for the rows the kernel publishes (the same rule:
-        the first row of each 1/rate interval)."""
+        the first row of each 1/rate interval), every ``derived_every``-th of them."""
         k = np.floor(rows[:, 0] * self._rate + 1e-6).astype(np.int64)
         pub = np.flatnonzero(k > np.maximum.accumulate(np.concatenate(([self._last_pub],
                                                                        k[:-1]))))
         if not pub.size:
             return []
         self._last_pub = int(k[pub[-1]])
+        if self._every > 1:
+            pub = pub[k[pub] % self._every == 0]
+            if not pub.size:
+                return []
         sel = rows[pub]
         t_ns = np.rint(sel[:, 0] * 1e9).astype(np.int64).tolist()
         out = []

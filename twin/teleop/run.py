@@ -60,6 +60,14 @@ class RowsSink:
         return Run.from_rows(rows, {"scenario": self.meta, "run_end": end}, self._events)
 
 
+#: The log's body frames (/tf) and force arrows (/forces) are made of every third published
+#: row: 33 Hz at the default 100 Hz, the 3D view's motion at a video's frame rate (the
+#: stylus and tool frames, the poses and the plots keep every published row).  On every
+#: row they cost the writer thread about 27 us of Python a tick and the log 0.03 MB per
+#: simulated second (docs/logging.md, Cost).
+DERIVED_EVERY = 3
+
+
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
                  foxglove_rate: float = 100.0, live: LiveOptions | None = None,
                  sink: RowsSink | None = None) -> dict:
@@ -104,7 +112,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
         with sink if sink is not None else RunLogger(
                 mcap_path, meta, static_frames=frames, tf_frames=TF_FRAMES,
                 foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
-                derived=derived) as log:
+                derived=derived, derived_every=DERIVED_EVERY) as log:
             done = 0
             while done < n:
                 k = min(BLOCK_TICKS, n - done)
