@@ -204,16 +204,23 @@ def test_untared_ft_samples_are_left_out_of_the_metrics(contact_log):
     models/crs_a465.xml plus the 0.2 N bias); those samples are in no metric."""
     from twin.log import read_run
     from twin.report import metrics
+    from twin.report.tare import FT_TARED_EVENT as REPORTED
     from twin.report.tare import TARE_AT_DEFAULT
-    from twin.teleop.loop import LoopConfig
+    from twin.teleop.loop import FT_TARED_EVENT, LoopConfig
 
-    assert TARE_AT_DEFAULT == LoopConfig().tare_at
+    assert TARE_AT_DEFAULT == LoopConfig().tare_at and REPORTED == FT_TARED_EVENT
     run = read_run(contact_log)
     m, _ = metrics.compute(run)
     tare = m["ft_tare"]
     ft = run.series("/slave/wrench")
     dt = float(ft["t"][1] - ft["t"][0])
     assert tare["t_s"] == pytest.approx(LoopConfig().tare_at + 100 * dt)
+    # from the loop's event, the first tared sample (a log without it: the default)
+    (ev,) = [e for e in run.events() if e[2].startswith(FT_TARED_EVENT)]
+    assert tare["source"].startswith("the log's event") and tare["t_s"] == ev[0]
+    assert ev[2] == f"{FT_TARED_EVENT} (100 samples)" and tare["samples"] == 100
+    wc = run.series("/master/wrench_cmd")  # and nothing is rendered before it
+    assert (wc["force"][wc["t"] < ev[0] - 1e-9] == 0).all()
     before = ft["t"] < tare["t_s"] - 1e-9
     assert tare["excluded_samples"] == int(before.sum()) > 0
     xml = (Path(__file__).parents[1] / "models" / "crs_a465.xml").read_text()

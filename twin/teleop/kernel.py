@@ -36,6 +36,7 @@ from twin.controllers.master import master_estimate, master_render
 from twin.controllers.slave import slave_set_target, slave_torques
 from twin.hardware._kernels import (
     FT_LEFT,
+    FT_LENGTH,
     drive_command,
     encoder_decode,
     encoder_read,
@@ -65,7 +66,8 @@ LS_DRIVE_BAD = 32  # 1 + the motor whose drive failed its current check this tic
 LS_JUMP = 33  # 7: counts each channel jumped by and has not jumped back (a latched glitch)
 LS_RETARE = 40  # an F/T fault hit the tare window: tare again once it is over
 LS_JUMP_AGE = 41  # 7: ticks a latched jump has been consistent with the other counts
-LS_SIZE = 48
+LS_FT_WAS_TARED = 48  # the last F/T sample was read under a finished tare (TK_FT_TARED)
+LS_SIZE = 49
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -89,6 +91,7 @@ EV_ENCODER = 11  # a: kernel status (out of range / not finite)
 EV_FAULT_DETECTED = 12  # a: fault kind (FAULT_*), b: channel (-1: none or all)
 EV_WATCHDOG_FAULT = 13  # the watchdog tripped on a detected fault
 EV_RESIDUAL = 14  # the master's counts disagree (closure residual over its limit): rejected
+EV_FT_TARED = 15  # the first sample read under a new tare offset (a: the window's samples)
 
 # -- faults: the kinds injected (rows of ``flt``) are also the kinds detected ---------------------
 FAULT_FT_NAN = 1  # the F/T sensor's raw sample is NaN
@@ -285,6 +288,10 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     # a window's last sample is still read under the old offset (ft_read applies the new one
     # from the next read): only a sample read with no window open is tared
     tk[TK_FT_TARED] = 1.0 if ls[LS_TARED] != 0.0 and ft_s[FT_LEFT] == 0.0 else 0.0
+    if tk[TK_FT_TARED] != ls[LS_FT_WAS_TARED]:
+        if tk[TK_FT_TARED] != 0.0:  # the log says from which sample /slave/wrench is tared
+            _event(ev, ls, t, EV_FT_TARED, ft_s[FT_LENGTH], 0)
+        ls[LS_FT_WAS_TARED] = tk[TK_FT_TARED]
     if _fault(flt, FAULT_FT_DROPOUT, t) >= 0:  # no new sample: the last one again
         tk[TK_FT_FRESH] = 0.0
         for i in range(6):

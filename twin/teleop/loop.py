@@ -445,10 +445,17 @@ class TeleopLoop:
 _TIMING = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
 
 
+#: The text that starts the event of the first /slave/wrench sample read under a new tare
+#: (the tare at start-up, and again after a fault in its window); twin.report.tare reads it.
+FT_TARED_EVENT = "slave: F/T sensor tared"
+
+
 def _event_text(code: int, a: float, b: float) -> tuple[str, str]:
     """(level, text) of a kernel event code (twin.teleop.kernel.EV_*)."""
     if code == K.EV_FT_SATURATED:
         return "warning", "slave: F/T sensor saturated"
+    if code == K.EV_FT_TARED:
+        return "info", f"{FT_TARED_EVENT} ({int(a)} samples)"
     if code in (K.EV_WATCHDOG_MISSED, K.EV_WATCHDOG_NONFINITE):
         return trip_event(code == K.EV_WATCHDOG_MISSED)
     if code == K.EV_WATCHDOG_REARMED:
