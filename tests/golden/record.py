@@ -68,7 +68,7 @@ def rows_arrays(name: str) -> dict[str, np.ndarray]:
     while n > 0:
         k = min(n, BLOCK_TICKS)
         out.append(loop.run(k).copy())
-        events += [list(e) for e in loop.pop_events()]
+        events += [[round(t * 1e9) / 1e9, lv, tx] for t, lv, tx in loop.pop_events()]  # ns
         n -= k
     rows = np.concatenate(out)
     t = np.round(rows[:, 0] * 1e9) / 1e9  # format 1 stamped integer nanoseconds
