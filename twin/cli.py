@@ -133,6 +133,11 @@ def _parser():
                    metavar="KIND[:CHANNEL][=VALUE]@START-END",
                    help="script a fault, e.g. encoder-stuck:A2@0.2-0.4 (repeatable; kinds in "
                         "docs/teleop.md)")
+    r.add_argument("--controller", action="append", default=[],
+                   metavar="SIDE=PKG.MOD:NAME",
+                   help="your controller of the master or slave side instead of the built-in "
+                        "one, e.g. slave=examples.controllers.computed_torque:Controller "
+                        "(repeatable, one per side; docs/teleop.md, Your controller)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--foxglove-rate", type=float, default=100.0, metavar="HZ",
                    help="rows per simulated second copied to the log's Foxglove topics "
@@ -204,6 +209,8 @@ def _run(args, parser) -> int:
         from .scenarios.faults import parse_fault
 
         params["faults"] = list(params.get("faults", [])) + [parse_fault(f) for f in args.fault]
+    if args.controller or params.get("controllers"):
+        _controllers(args.controller, params)
     if params.get("faults"):
         from .scenarios.faults import check_count
 
@@ -269,6 +276,25 @@ def _run(args, parser) -> int:
               f"{at(f['detected_at'])}, {'safe' if f['safe'] else 'NOT safe'}, recovered "
               f"{at(f['recovered_at'])}")
     return 0
+
+
+def _controllers(specs: list[str], params: dict) -> None:
+    """The run's controllers of the user's own (``params["controllers"]``): the scenario
+    file's ``[controllers]``, then ``--controller SIDE=PKG.MOD:NAME`` (one per side);
+    each checked to name something usable (UsageError, exit 2), not yet instantiated."""
+    from .controllers.interface import check, parse_spec
+
+    chosen = dict(params.get("controllers", {}))
+    given: set[str] = set()
+    for text in specs:
+        side, target = parse_spec(text)
+        if side in given:
+            raise UsageError(f"--controller: {side} given twice")
+        given.add(side)
+        chosen[side] = target
+    for side, target in chosen.items():
+        check(side, target, "--controller" if side in given else "controllers")
+    params["controllers"] = chosen
 
 
 def _live_options(args):

@@ -9,6 +9,7 @@ key (the CLI turns it into exit code 2).
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +58,28 @@ class Param:
             raise ParamError(f"{key}: expected {self.type.__name__}, got {text!r}") from None
 
 
+#: ``PKG.MOD:NAME``: a module path and a (dotted) name in it, identifiers only.
+_SPEC = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+
+def check_controllers(table: object, where: str) -> dict[str, str]:
+    """A scenario file's ``[controllers]`` table: ``master`` and/or ``slave``, each a spec
+    ``"PKG.MOD:NAME"`` (docs/teleop.md, "Your controller"); syntax only, the module is
+    imported when the run starts."""
+    if not isinstance(table, dict):
+        raise ParamError(f"{where}: controllers: expected a table, got {table!r}")
+    out = {}
+    for side, spec in table.items():
+        if side not in ("master", "slave"):
+            raise ParamError(f"{where}: controllers.{side}: unknown side; choose master or "
+                             "slave")
+        if not isinstance(spec, str) or not _SPEC.fullmatch(spec.strip()):
+            raise ParamError(f"{where}: controllers.{side}: expected \"PKG.MOD:NAME\", got "
+                             f"{spec!r}")
+        out[side] = spec.strip()
+    return out
+
+
 def load(name: str, schema: dict[str, Param],
          overrides: list[str] | None = None) -> dict[str, ParamValue]:
     """Parameters of scenario ``name``: its TOML file, then ``key=value`` overrides."""
@@ -72,6 +95,8 @@ def load(name: str, schema: dict[str, Param],
         from .faults import check_count, faults_from_table
 
         params["faults"] = check_count(faults_from_table(raw.pop("faults"), path.name))
+    if "controllers" in raw:  # a controller of the user's own per side, not a parameter
+        params["controllers"] = check_controllers(raw.pop("controllers"), path.name)
     for key, value in raw.items():
         if key not in schema:
             raise ParamError(f"{path.name}: unknown key {key!r}; valid keys: {sorted(schema)}")

@@ -315,6 +315,24 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
 
 
 @njit
+def wrench_at_master(sgeom, R_6_ft, p_6_ft, R_map, qs, ft, T_s, w0, w_B):
+    """The F/T reading ``ft`` (sensor frame, N and N m) as the master receives it: moved to
+    the tool point and rotated into {0} with the measured joint angles ``qs`` (``w0``),
+    then through the map into {B} (``w_B``); ``T_s`` is scratch (the tool pose)."""
+    crs_forward(sgeom, qs, T_s)
+    R_s = np.ascontiguousarray(T_s[:3, :3])
+    R_ft = np.dot(R_s, R_6_ft)
+    f0 = np.dot(R_ft, np.ascontiguousarray(ft[:3]))
+    m_ft = np.dot(R_ft, np.ascontiguousarray(ft[3:]))
+    r = np.dot(R_s, p_6_ft)  # sensor origin relative to the tool point, in {0}
+    w0[0], w0[1], w0[2] = f0[0], f0[1], f0[2]
+    w0[3] = m_ft[0] + (r[1] * f0[2] - r[2] * f0[1])  # moment about the tool point
+    w0[4] = m_ft[1] + (r[2] * f0[0] - r[0] * f0[2])
+    w0[5] = m_ft[2] + (r[0] * f0[1] - r[1] * f0[0])
+    map_wrench(R_map, w0, w_B)
+
+
+@njit
 def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
     """Both controllers on this tick's readings; fills the commands of ``tk`` and the slave
     pose command ``T_cmd`` (``sc[10]``)."""
@@ -345,17 +363,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         # the slave wrench at the tool point, rotated into {B}
         sensing = tk[TK_FT_TARED] != 0.0 and _all_finite(ft)
         if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
-            crs_forward(sgeom, qs, T_s)
-            R_s = np.ascontiguousarray(T_s[:3, :3])
-            R_ft = np.dot(R_s, R_6_ft)
-            f0 = np.dot(R_ft, np.ascontiguousarray(ft[:3]))
-            m_ft = np.dot(R_ft, np.ascontiguousarray(ft[3:]))
-            r = np.dot(R_s, p_6_ft)  # sensor origin relative to the tool point, in {0}
-            w0[0], w0[1], w0[2] = f0[0], f0[1], f0[2]
-            w0[3] = m_ft[0] + (r[1] * f0[2] - r[2] * f0[1])  # moment about the tool point
-            w0[4] = m_ft[1] + (r[2] * f0[0] - r[0] * f0[2])
-            w0[5] = m_ft[2] + (r[0] * f0[1] - r[1] * f0[0])
-            map_wrench(R_map, w0, w_B)
+            wrench_at_master(sgeom, R_6_ft, p_6_ft, R_map, qs, ft, T_s, w0, w_B)
         # master: pose estimate, counterbalance, rendering
         residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
         if abs(residual) > lp[LP_RESIDUAL_LIMIT]:  # NaN (no reading) is not a residual
@@ -737,3 +745,70 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
         ls[LS_TICK] = tick + 1
         ls[LS_TIME] = t
     return n
+
+
+# -- one tick in two halves, for a controller called from Python between them -------------------
+# (twin.controllers.interface; TeleopLoop.begin_tick / end_tick).  The built-in path is
+# run_block above, unchanged; these run the same five steps with the same functions.
+# Slots of the exchange array ``xio`` (float64), what survives from one half to the other:
+XIO_T = 0  # 16: the master's pose estimate (4x4, row-major), logged by record
+XIO_T_CMD = 16  # 16: the slave's pose command in its base frame {0}
+XIO_WRENCH = 32  # 6: the F/T reading as it arrives at the master (wrench_at_master), or 0
+XIO_T0 = 38  # the wall clock at the tick's start (s): the controller time includes Python
+XIO_SIZE = 39
+
+
+@njit
+def tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
+              tk, xio):
+    """``mj_step1``, sense and the built-in control of the next tick; ``tk`` and ``xio``
+    then hold what a controller of either side sees (docs/teleop.md, Your controller) and
+    the built-in commands, which :func:`tick_close` applies unless Python replaced them.
+    With a controller of the slave's own, the built-in slave keeps tracking the same pose
+    command: its torques are the hold the safety layer falls back on."""
+    sc = scratch()
+    ccall(fn[F_STEP1], (m_addr, d_addr))
+    t = ls[LS_TIME]
+    tick = int(ls[LS_TICK])
+    t0 = _clock(fn, sc[20])
+    sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
+    control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
+            tick % int(lp[LP_COMMAND_EVERY]) == 0, wd, flt)
+    T, T_cmd = sc[6], sc[10]
+    for i in range(4):
+        for j in range(4):
+            xio[XIO_T + 4 * i + j] = T[i, j]
+            xio[XIO_T_CMD + 4 * i + j] = T_cmd[i, j]
+    ft = sc[18]
+    for i in range(6):
+        ft[i] = tk[TK_FT + i]
+        xio[XIO_WRENCH + i] = 0.0
+    if tk[TK_FT_TARED] != 0.0 and _all_finite(ft):  # as control() gives the renderer
+        w_B = sc[7]
+        wrench_at_master(ctl[9], ctl[7], ctl[8], ctl[4], sc[17], ft, sc[9], sc[13], w_B)
+        for i in range(6):
+            xio[XIO_WRENCH + i] = w_B[i]
+    xio[XIO_T0] = t0
+
+
+@njit
+def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
+               tk, xio):
+    """Guard, actuate, record (row ``k`` of ``rows``, tick ``k`` of the block's ``op`` and
+    ``push``) and ``mj_step2`` of the tick :func:`tick_open` began."""
+    sc = scratch()
+    t = ls[LS_TIME]
+    T, T_cmd = sc[6], sc[10]
+    for i in range(4):
+        for j in range(4):
+            T[i, j] = xio[XIO_T + 4 * i + j]
+            T_cmd[i, j] = xio[XIO_T_CMD + 4 * i + j]
+    guard(t, lp, ls, wd, tk, ev, flt)
+    actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev,
+            xio[XIO_T0], flt)
+    record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+    ccall(fn[F_STEP2], (m_addr, d_addr))
+    t = t + lp[LP_DT]
+    _mujoco_warnings(t, ls, mjb[10], ev)
+    ls[LS_TICK] = ls[LS_TICK] + 1.0
+    ls[LS_TIME] = t

@@ -29,7 +29,8 @@ so those objects tell the truth after a block (``loop.watchdog.tripped``,
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,10 +148,15 @@ class TeleopLoop:
         cfg: the loop's configuration.
         script: the operator's hand motion (``twin.scenarios.scripts``), or None (no hand).
         push: an external push on the slave's tool, or None.
+        controllers: ``{"master": C, "slave": C}`` (either or both): a controller of that
+            side's own instead of the built-in one, C a spec ``PKG.MOD:NAME`` or the class,
+            instance or function (``twin.controllers.interface``; docs/teleop.md, "Your
+            controller").  The loop then runs tick by tick, calling it from Python.
     """
 
     def __init__(self, cfg: LoopConfig, script: Script | None = None,
-                 push: Push | None = None) -> None:
+                 push: Push | None = None,
+                 controllers: Mapping[str, object] | None = None) -> None:
         self.cfg = cfg
         self.scene = Scene.load(cfg.table, hand_mass=cfg.grip.hand_mass if script else 0.0)
         self.model, self.data = self.scene.model, self.scene.data
@@ -199,6 +205,7 @@ class TeleopLoop:
         self.events: list[tuple[float, str, str]] = []
         self.controller_time: list[np.ndarray] = []
         self._build_kernel_args()
+        self._user_controllers(dict(controllers or {}))
 
     # -- set-up -------------------------------------------------------------------------------
     def _ft_calibration(self):
@@ -370,11 +377,9 @@ class TeleopLoop:
         self._noise = np.ascontiguousarray(np.concatenate([left, new]))
         self._ls[K.LS_NOISE_CURSOR] = 0.0
 
-    def run(self, n: int = BLOCK_TICKS) -> np.ndarray:
-        """Run ``n`` (<= BLOCK_TICKS) ticks; returns their rows (a view, valid until the next
-        call) and appends their events to ``self.events``."""
-        if not 0 < n <= BLOCK_TICKS:
-            raise ValueError(f"n: must be in 1..{BLOCK_TICKS} ticks, got {n}")
+    def _block_inputs(self, n: int) -> tuple[tuple, np.ndarray]:
+        """The operator's (``op``) and the push's inputs of the next ``n`` ticks, and the
+        F/T noise they need."""
         ts = self._block_times(n)
         if self.operator is not None:
             T, tw, act = _script_block(self.script, ts)
@@ -398,12 +403,133 @@ class TeleopLoop:
         else:
             push = self._no_push
         self._refill_noise(n)
+        return op, push
+
+    def run(self, n: int = BLOCK_TICKS) -> np.ndarray:
+        """Run ``n`` (<= BLOCK_TICKS) ticks; returns their rows (a view, valid until the next
+        call) and appends their events to ``self.events``."""
+        if not 0 < n <= BLOCK_TICKS:
+            raise ValueError(f"n: must be in 1..{BLOCK_TICKS} ticks, got {n}")
+        if self._users:
+            return self._run_ticks(n)
+        op, push = self._block_inputs(n)
         K.run_block(n, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
                     self._idx, self._dev, self._ctl, self._gsd, self._mgd, op, push,
                     self.watchdog.kernel_state, self._noise, self.rows, self._ev, self._faults)
         self._events_to_text()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
+
+    # -- a controller of the user's own: tick by tick, called from Python ---------------------
+    def _user_controllers(self, given: dict) -> None:
+        from twin.controllers.interface import make
+
+        unknown = sorted(set(given) - {"master", "slave"})
+        if unknown:
+            raise ValueError(f"controllers: unknown side {unknown[0]!r}; choose master or "
+                             "slave")
+        self._users = {side: make(side, c) for side, c in given.items() if c is not None}
+        self._tk = np.zeros(K.TK_SIZE)
+        self._xio = np.zeros(K.XIO_SIZE)
+        self._block = (None, None, 0, 0)  # op, push, ticks, ticks done
+        self._failing = {"master": False, "slave": False}
+
+    def _run_ticks(self, n: int) -> np.ndarray:
+        self._block = self._block_inputs(n) + (n, 0)
+        for _ in range(n):
+            self.begin_tick()
+            t = self._tk[K.TK_T]
+            commands = {}
+            for side, c in self._users.items():
+                if self._tk[K.TK_RAISED] != 0.0:  # an injected controller-exception
+                    break
+                if side == "slave" and self.watchdog.kernel_state[0] != 0.0:
+                    continue  # tripped: the safety layer holds the slave, yours not asked
+                obs = self.master_observation() if side == "master" else \
+                    self.slave_observation()
+                commands[side] = self._checked(c, obs, t)
+            self.end_tick(**commands)
+        return self.rows[:n]
+
+    def _checked(self, c, obs, t):
+        """The command of user controller ``c``, or None (and an event at the first of a
+        run of failing ticks) if it raised or returned a wrong shape or a non-finite value."""
+        from twin.controllers.interface import ControllerFault
+
+        try:
+            out = c(*obs)
+        except ControllerFault as exc:
+            if not self._failing[c.side]:
+                self.events.append((t, "error", f"controller: {c.side} {c.name} {exc}; no "
+                                                "command this tick"))
+            self._failing[c.side] = True
+            return _FAILED
+        if self._failing[c.side]:
+            self.events.append((t, "info", f"controller: {c.side} {c.name} commands again"))
+        self._failing[c.side] = False
+        return out
+
+    def begin_tick(self) -> None:
+        """``mj_step1``, sense and the built-in control of the next tick
+        (``kernel.tick_open``); then :meth:`master_observation` and
+        :meth:`slave_observation` are what a controller of each side sees, and
+        :meth:`end_tick` finishes the tick with the commands given."""
+        op, push, n, k = self._block
+        if k >= n:
+            self._block = self._block_inputs(BLOCK_TICKS) + (BLOCK_TICKS, 0)
+        self._ls[K.LS_EVENTS] = 0.0
+        self._ls[K.LS_DROPPED] = 0.0
+        K.tick_open(self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
+                    self._idx, self._dev, self._ctl, self._gsd, self._mgd,
+                    self.watchdog.kernel_state, self._noise, self._ev, self._faults, self._tk,
+                    self._xio)
+
+    def master_observation(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t (s), counts (7,), wrench at the master in {B} (6,: N, N m)) of this tick."""
+        tk, x = self._tk, self._xio
+        return (float(tk[K.TK_T]), tk[K.TK_COUNTS:K.TK_COUNTS + 7].copy(),
+                x[K.XIO_WRENCH:K.XIO_WRENCH + 6].copy())
+
+    def slave_observation(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """(t (s), pose command in {0} (4, 4), joint readings (6,: rad), F/T reading in the
+        sensor frame (6,: N, N m)) of this tick."""
+        tk, x = self._tk, self._xio
+        return (float(tk[K.TK_T]), x[K.XIO_T_CMD:K.XIO_T_CMD + 16].reshape(4, 4).copy(),
+                tk[K.TK_QS:K.TK_QS + 6].copy(), tk[K.TK_FT:K.TK_FT + 6].copy())
+
+    def end_tick(self, master: np.ndarray | None = None,
+                 slave: np.ndarray | None = None) -> np.ndarray:
+        """Finish the tick :meth:`begin_tick` began (``kernel.tick_close``) with the master
+        currents (7,: A) and/or slave torques (6,: N m) given (None: the built-in one's;
+        ``_FAILED``: the controller produced none, the watchdog trips); returns its row."""
+        tk = self._tk
+        if master is not None:
+            if master is _FAILED:
+                tk[K.TK_TAU:K.TK_TAU + 7] = 0.0
+            elif tk[K.TK_HELD] != 0.0:  # the reading was rejected: torques off, as built in
+                tk[K.TK_TAU:K.TK_TAU + 7] = 0.0
+            else:  # an injected master-tau-nan (control() wrote NaN) reaches yours too
+                nan = not np.all(np.isfinite(tk[K.TK_TAU:K.TK_TAU + 7]))
+                tk[K.TK_TAU:K.TK_TAU + 7] = master * self.motors.kt  # N m, as the kernel's
+                if nan:
+                    tk[K.TK_TAU:K.TK_TAU + 7] = math.nan
+        if slave is not None and slave is not _FAILED:
+            tk[K.TK_TAU_S:K.TK_TAU_S + 6] = slave
+        # with _FAILED the built-in slave's torques stay: they hold its last good command
+        if master is _FAILED or slave is _FAILED:
+            tk[K.TK_PRODUCED] = 0.0
+            tk[K.TK_RAISED] = 1.0
+        elif self._lp[K.LP_DEADLINE] > 0.0 and tk[K.TK_PRODUCED] != 0.0 and \
+                _monotonic() - self._xio[K.XIO_T0] > self._lp[K.LP_DEADLINE]:
+            tk[K.TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
+        op, push, n, k = self._block
+        K.tick_close(k, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
+                     self._idx, self._dev, self._ctl, op, push, self.watchdog.kernel_state,
+                     self.rows, self._ev, self._faults, tk, self._xio)
+        self._block = (op, push, n, k + 1)
+        self._events_to_text()
+        self.controller_time.append(self.rows[k:k + 1, _TIMING].copy())
+        return self.rows[k]
 
     def step(self, n: int = BLOCK_TICKS) -> np.ndarray:
         """``run(n)``: the entry point ``twin run`` drives (a test may wrap it)."""
@@ -443,6 +569,13 @@ class TeleopLoop:
 
 
 _TIMING = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
+#: A user controller's tick that gave no command (``TeleopLoop.end_tick``).
+_FAILED = object()
+
+
+def _monotonic() -> float:
+    """The kernel's wall clock (``twin.sim._mjc``'s clock_gettime: CLOCK_MONOTONIC), s."""
+    return time.clock_gettime(time.CLOCK_MONOTONIC)
 
 
 #: The text that starts the event of the first /slave/wrench sample read under a new tare

@@ -1,0 +1,1 @@
+"""Examples that use the twin from outside ``twin/`` (run from the repository root)."""
