@@ -15,7 +15,7 @@ import pytest
 
 from twin import scenarios
 from twin.live import layout as lay
-from twin.live.arrows import MIN_FORCE, SCALE
+from twin.live.arrows import MIN_FORCE, SCALE, label
 from twin.log import read_run
 from twin.log.fox import round_view
 from twin.log.mcapfile import scan
@@ -179,7 +179,7 @@ def test_force_arrows_follow_the_logged_forces(run):
     msgs = _messages(run, "/forces")
     pub = run.rows()[run.published(every=DERIVED_EVERY)]
     assert len(msgs) == len(pub)
-    drawn = 0
+    drawn = set()
     for (t, m), row in zip(msgs, pub, strict=True):
         assert t == int(round(row[0] * 1e9))
         for e in m.entities:
@@ -187,18 +187,41 @@ def test_force_arrows_follow_the_logged_forces(run):
             c = L.column(topic, "force")
             f = row[c:c + 3]
             assert e.frame_id == L.topic(topic).frame
-            if np.linalg.norm(f) < MIN_FORCE:
+            if np.linalg.norm(f) < MIN_FORCE[e.id]:
                 assert not e.arrows
                 continue
-            drawn += 1
             a = e.arrows[0]
-            assert a.shaft_length + a.head_length == pytest.approx(SCALE * np.linalg.norm(f))
+            assert a.shaft_length + a.head_length == pytest.approx(SCALE[e.id] * np.linalg.norm(f))
             q = a.pose.orientation
             R = np.zeros(9)
             mujoco.mju_quat2Mat(R, np.array([q.w, q.x, q.y, q.z]))
             assert R.reshape(3, 3)[:, 0] == pytest.approx(f / np.linalg.norm(f), abs=1e-9)
-            assert e.texts[0].text == f"{np.linalg.norm(f):.1f} N"
-    assert drawn > 0
+            assert e.texts[0].text == label(np.linalg.norm(f)) == f"{np.linalg.norm(f):.3g} N"
+            drawn.add(e.id)
+        ts = m.entities[0].timestamp  # whole nanoseconds, never a second early
+        assert ts.seconds * 10**9 + ts.nanos == t
+    assert "force:slave" in drawn
+
+
+def test_the_master_s_hundredths_of_a_newton_draw_a_readable_arrow(run):
+    """The master renders the slave's force times force_scale (0.023): 0.05 N draws 12.5 mm
+    with a three-digit label; below 2.3 mN only the label."""
+    from twin.live.arrows import ForceArrows
+
+    rows = np.zeros((2, L.width))
+    rows[:, 0] = [1.9999999999998905, 2.5]  # a loop time just under a whole second
+    c = L.column("/master/wrench_cmd", "force")
+    rows[0, c:c + 3] = [0.0, 0.05, 0.0]
+    rows[1, c:c + 3] = [0.001, 0.0, 0.0]
+    dec = _decoder(run, "/forces")  # the log's own schema
+    first, second = (dec(b) for b in ForceArrows().messages(rows))
+    m = next(e for e in first.entities if e.id == "force:master")
+    (a,) = m.arrows
+    assert a.shaft_length + a.head_length == pytest.approx(0.25 * 0.05)
+    assert m.texts[0].text == "0.05 N"
+    assert (m.timestamp.seconds, m.timestamp.nanos) == (2, 0)  # not 1 s early
+    m2 = next(e for e in second.entities if e.id == "force:master")
+    assert not m2.arrows and m2.texts[0].text == "0.001 N"
 
 
 def test_motors_topic_carries_the_currents(run):

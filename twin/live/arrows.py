@@ -18,13 +18,16 @@ import numpy as np
 
 from twin.log.ticks import TELEOP_LAYOUT
 
-__all__ = ["ForceArrows", "SCALE", "MIN_FORCE"]
+__all__ = ["ForceArrows", "MIN_FORCE", "SCALE"]
 
-#: Arrow length per newton (m/N), a display choice: the scenarios' pushes and contacts
-#: (a few N to about 20 N) draw 2-20 cm arrows beside robots of about 1 m.
-SCALE = 0.01
-#: Forces below this (N) draw no arrow (the F/T noise is 0.05 N rms: docs/teleop.md).
-MIN_FORCE = 0.1
+#: Arrow length per newton (m/N) of each arrow, display choices: the slave's pushes and
+#: contacts (a few N to about 20 N) draw 2-20 cm beside robots of about 1 m; the master
+#: renders them scaled by ``force_scale`` (0.023 in the scenarios, under 1.5 N: the thesis'
+#: §6.3 target), so its arrow is 25x longer per newton (0.5 N: 12.5 cm), as in the renders.
+SCALE = {"force:master": 0.25, "force:slave": 0.01}
+#: Forces below these (N) draw no arrow, only the label: twice the F/T noise (0.05 N rms,
+#: docs/teleop.md) at the slave, and that times the default force scale at the master.
+MIN_FORCE = {"force:master": 0.1 * 0.023, "force:slave": 0.1}
 _L = TELEOP_LAYOUT
 _ARROWS = (  # entity id, frame, force column, origin column (None: the frame's origin), rgba
     ("force:master", _L.topic("/master/wrench_cmd").frame, _L.column("/master/wrench_cmd", "force"),
@@ -32,6 +35,12 @@ _ARROWS = (  # entity id, frame, force column, origin column (None: the frame's 
     ("force:slave", _L.topic("/slave/wrench").frame, _L.column("/slave/wrench", "force"), None,
      (0.9, 0.1, 0.1, 1.0)),
 )
+
+
+def label(mag: float) -> str:
+    """An arrow's label: the force in N to three significant digits (the master's are
+    hundredths of a newton)."""
+    return f"{mag:.3g} N" if math.isfinite(mag) else "F/T: no reading"
 
 
 def _quat_x_to(v: np.ndarray) -> tuple[float, float, float, float]:
@@ -54,9 +63,9 @@ class ForceArrows:
     def messages(self, rows: np.ndarray) -> list[bytes]:
         out = []
         for row in rows:
-            t = float(row[0])
-            sec = int(math.floor(t))
-            ts = fm.Timestamp(sec=sec, nsec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+            # whole nanoseconds first: floor(t) of t = 1.9999999999998905 would stamp 1 s
+            sec, nsec = divmod(int(round(float(row[0]) * 1e9)), 1_000_000_000)
+            ts = fm.Timestamp(sec=sec, nsec=nsec)
             entities = []
             for eid, frame, cf, co, rgba in _ARROWS:
                 f = np.asarray(row[cf:cf + 3], float)
@@ -64,21 +73,20 @@ class ForceArrows:
                 mag = float(np.linalg.norm(f))
                 color = fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
                 arrows = []
-                if math.isfinite(mag) and mag >= MIN_FORCE and np.isfinite(o).all():
+                if math.isfinite(mag) and mag >= MIN_FORCE[eid] and np.isfinite(o).all():
                     qx, qy, qz, qw = _quat_x_to(f / mag)
-                    length = SCALE * mag
+                    length = SCALE[eid] * mag
                     head = min(0.3 * length, 0.02)
                     arrows.append(fm.ArrowPrimitive(
                         pose=fm.Pose(position=fm.Vector3(x=o[0], y=o[1], z=o[2]),
                                      orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw)),
                         shaft_length=length - head, shaft_diameter=0.004, head_length=head,
                         head_diameter=0.012, color=color))
-                label = f"{mag:.1f} N" if math.isfinite(mag) else "F/T: no reading"
                 text = fm.TextPrimitive(
                     pose=fm.Pose(position=fm.Vector3(x=o[0], y=o[1], z=o[2] + 0.03),
                                  orientation=fm.Quaternion(w=1.0)),
                     billboard=True, font_size=14.0, scale_invariant=True, color=color,
-                    text=label)
+                    text=label(mag))
                 entities.append(fm.SceneEntity(timestamp=ts, frame_id=frame, id=eid,
                                                arrows=arrows, texts=[text]))
             out.append(fm.SceneUpdate(entities=entities).encode())

@@ -127,7 +127,8 @@ class Run:
                   layout: TickLayout | None = None) -> Run:
         """A run held in memory, as :func:`read_run` gives a finished log of it: the rows
         (``(N, layout.width)`` float64, copied, read-only), the metadata records
-        (``scenario``, ``run_end``) and the events; no file (``path`` is ``<memory>``), no
+        (``scenario``, ``run_end``) and the events (their times to whole nanoseconds, as
+        the log stores them); no file (``path`` is ``<memory>``), no
         ``/tf`` or other Foxglove channel.  What a study that keeps no logs computes its
         metrics on (``twin.sweep``)."""
         from .ticks import TELEOP_LAYOUT
@@ -140,8 +141,9 @@ class Run:
         rows.flags.writeable = False
         run._rows = rows
         run.metadata = {k: dict(v) for k, v in metadata.items()}
-        run._events = sorted(((float(t), str(lv), str(tx)) for t, lv, tx in events),
-                             key=lambda e: e[0])
+        # stamped in whole nanoseconds, as the log stores them
+        run._events = sorted(((round(float(t) * 1e9) / 1e9, str(lv), str(tx))
+                              for t, lv, tx in events), key=lambda e: e[0])
         run.topics = [tl.topic for tl in run.layout.topics] + [EVENTS_TOPIC]
         run.complete = True
         return run

@@ -116,7 +116,7 @@ class FrameRenderer:
         if forces.master is not None and self.scales["master"] > 0:
             p, f = forces.master
             out.append(Arrow("master", p, f, self.scales["master"],
-                             f"{np.linalg.norm(f):.2f} N"))
+                             f"{np.linalg.norm(f):.3g} N"))  # hundredths of N: 3 digits
         if forces.slave is not None and self.scales["slave"] > 0:
             p, f = forces.slave
             out.append(Arrow("slave", p, f, self.scales["slave"],

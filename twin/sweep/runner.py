@@ -120,7 +120,8 @@ def execute(scenario: str, params: dict, need_report: bool, keep_log: bool) -> d
                 from twin.report import compute_metrics
 
                 try:
-                    out["report"] = compute_metrics(log if sink is None else sink.run())
+                    out["report"] = compute_metrics(log if sink is None
+                                                    else sink.run(out["status"]))
                 except Exception as exc:  # noqa: BLE001
                     out["status"], out["error"] = "error", f"report: {_one_line(exc)}"
             if keep_log:
