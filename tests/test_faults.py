@@ -177,9 +177,34 @@ def test_saturation_in_the_tare_window_is_tared_again(tmp_path):
     # the same offset: a tare over clipped (65 N) samples would be tens of N off.  Means,
     # not samples: either run's slave may dither by a master count (0.28 mm of command,
     # +-0.6 N of inertial load on the sensor) where the other does not
+    # (a single untared tick rendered is test_no_untared_sample_is_rendered_or_reported...)
     offset = (rows[late, ft:ft + 6] - clean[late, ft:ft + 6]).mean(axis=0)
     assert np.abs(offset[:3]).max() < 0.05 and np.abs(offset[3:]).max() < 0.005  # N, N m
     assert s["faults"][0]["detected_at"] == pytest.approx(0.06)
+
+
+@pytest.mark.parametrize("fault, first_tared", [
+    ("ft-dropout@0.15-0.2", 0.2),  # the window's last (untared) sample repeated until 0.2
+    ("ft-saturate@0.1-0.3", 0.4),  # clipped samples in the window: tared again 0.3-0.4
+])
+def test_no_untared_sample_is_rendered_or_reported_as_tared(fault, first_tared, tmp_path):
+    """The rendered force and the report's F/T metrics start at the first sample read
+    under a good tare: not at a repeated untared one, nor under an offset taken over
+    clipped samples (that one tares again, and the log's tare event says when)."""
+    from twin.report import compute_metrics
+    from twin.teleop.loop import FT_TARED_EVENT
+
+    s, rows, run = _run(tmp_path, "force-feedback", [fault], duration=0.6)
+    t = rows[:, 0]
+    (ev,) = [e for e in run.events() if e[2].startswith(FT_TARED_EVENT)]
+    assert ev[0] == pytest.approx(first_tared, abs=1.5e-3)
+    wc = L.column("/master/wrench_cmd", "force")
+    assert (rows[t < ev[0] - 1e-9, wc:wc + 3] == 0).all()
+    ft = L.column("/slave/wrench", "force")
+    after = t >= ev[0] - 1e-9
+    assert np.abs(rows[after, ft:ft + 3]).max() < 1.0  # tared, at rest before the push: N
+    m = compute_metrics(s["log"])
+    assert m["ft_tare"]["t_s"] == ev[0] and m["ft_tare"]["excluded_samples"] == (~after).sum()
 
 
 def test_a_held_glitch_keeps_the_master_off_until_it_jumps_back(tmp_path):

@@ -66,8 +66,9 @@ LS_DRIVE_BAD = 32  # 1 + the motor whose drive failed its current check this tic
 LS_JUMP = 33  # 7: counts each channel jumped by and has not jumped back (a latched glitch)
 LS_RETARE = 40  # an F/T fault hit the tare window: tare again once it is over
 LS_JUMP_AGE = 41  # 7: ticks a latched jump has been consistent with the other counts
-LS_FT_WAS_TARED = 48  # the last F/T sample was read under a finished tare (TK_FT_TARED)
-LS_SIZE = 49
+LS_FT_WAS_TARED = 48  # the last tick's F/T sample was read under a finished tare
+LS_LAST_FT_TARED = 49  # the last real sample (LS_LAST_FT, what a dropout repeats) was tared
+LS_SIZE = 50
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -286,14 +287,13 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     tk[TK_FT_SAT] = 0.0
     tk[TK_FT_FRESH] = 1.0
     # a window's last sample is still read under the old offset (ft_read applies the new one
-    # from the next read): only a sample read with no window open is tared
-    tk[TK_FT_TARED] = 1.0 if ls[LS_TARED] != 0.0 and ft_s[FT_LEFT] == 0.0 else 0.0
-    if tk[TK_FT_TARED] != ls[LS_FT_WAS_TARED]:
-        if tk[TK_FT_TARED] != 0.0:  # the log says from which sample /slave/wrench is tared
-            _event(ev, ls, t, EV_FT_TARED, ft_s[FT_LENGTH], 0)
-        ls[LS_FT_WAS_TARED] = tk[TK_FT_TARED]
+    # from the next read): only a sample read with no window open is tared, and none while
+    # a tare again is due (the last window's offset was taken over clipped samples)
+    tk[TK_FT_TARED] = 1.0 if (ls[LS_TARED] != 0.0 and ft_s[FT_LEFT] == 0.0
+                              and ls[LS_RETARE] == 0.0) else 0.0
     if _fault(flt, FAULT_FT_DROPOUT, t) >= 0:  # no new sample: the last one again
         tk[TK_FT_FRESH] = 0.0
+        tk[TK_FT_TARED] = ls[LS_LAST_FT_TARED]  # tared or not as it was read
         for i in range(6):
             tk[TK_FT + i] = ls[LS_LAST_FT + i]
     elif _all_finite(raw):
@@ -312,6 +312,11 @@ def sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt):
     if _all_finite(tk[TK_FT:TK_FT + 6]):  # what a dropout repeats: the last real sample
         for i in range(6):
             ls[LS_LAST_FT + i] = tk[TK_FT + i]
+        ls[LS_LAST_FT_TARED] = tk[TK_FT_TARED]
+    if tk[TK_FT_TARED] != ls[LS_FT_WAS_TARED]:
+        if tk[TK_FT_TARED] != 0.0:  # the log says from which sample /slave/wrench is tared
+            _event(ev, ls, t, EV_FT_TARED, ft_s[FT_LENGTH], 0)
+        ls[LS_FT_WAS_TARED] = tk[TK_FT_TARED]
 
 
 @njit

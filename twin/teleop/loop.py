@@ -578,8 +578,9 @@ def _monotonic() -> float:
     return time.clock_gettime(time.CLOCK_MONOTONIC)
 
 
-#: The text that starts the event of the first /slave/wrench sample read under a new tare
-#: (the tare at start-up, and again after a fault in its window); twin.report.tare reads it.
+#: The text that starts the event of the first /slave/wrench sample read under a finished
+#: tare (at start-up, or after the tare again that a fault in its window makes: the samples
+#: between are untared); twin.report.tare reads it.
 FT_TARED_EVENT = "slave: F/T sensor tared"
 
 
