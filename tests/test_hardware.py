@@ -614,6 +614,8 @@ def test_ft_without_resolution_is_continuous():
         (TOOL_WEIGHT + load)[[0, 5]], abs=1e-15)
     with pytest.raises(ValueError, match="^force_resolution"):
         ForceTorqueSensor(force_resolution=-1e-3)
+    with pytest.raises(ValueError, match="^torque_resolution: 9 is coarser than the range 5"):
+        ForceTorqueSensor(torque_resolution=9.0)
 
 
 def test_ft_rejects_bad_input():

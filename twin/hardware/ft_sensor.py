@@ -47,15 +47,18 @@ FORCE_RANGE = 65.0
 #: Torque range (N m), every torque axis: an estimate (see the module docstring).
 TORQUE_RANGE = 5.0
 
-#: Resolution of the slave sensor's force readings (N): an estimate.  The thesis names
-#: neither the sensor nor its converter; a 16-bit converter over +-65 N gives 65 / 2^15 =
-#: 1.98 mN, and this is the nearest power of two below it (2^-9 N = 1.95 mN): readings are
-#: then exact binary fractions, which the log stores in a few bits (docs/logging.md, Cost).
-#: The range is a whole number of counts (33,280).
+#: Resolution of the slave sensor's force readings (N): an estimate.  The thesis does not say
+#: how the sensor is read: through the MultiQ-3's 12-bit A/D (§4.2.4) a +-65 N span would
+#: step by 32 mN, which is coarser than the 0.05 N noise the loop gives it; we assume a
+#: sensor with a converter of its own, about 2 mN a count (a 16-bit span over +-65 N is
+#: 1.98 mN), and take the power of two just below, 2^-9 N = 1.95 mN (66,560 counts over the
+#: span, a 17-bit range): readings are then exact binary fractions, which the log stores in
+#: a few bits (docs/logging.md, Cost).  The range is a whole number of counts (33,280).
 FORCE_RESOLUTION = 2.0 ** -9
 
-#: Resolution of the torque readings (N m): an estimate, as :data:`FORCE_RESOLUTION`: 16 bits
-#: over +-5 N m is 0.153 mN m, rounded down to 2^-13 N m = 0.122 mN m (40,960 counts).
+#: Resolution of the torque readings (N m): an estimate, as :data:`FORCE_RESOLUTION`: about
+#: 0.15 mN m a count (16 bits over +-5 N m), as the power of two below, 2^-13 N m =
+#: 0.122 mN m (40,960 counts to the range).
 TORQUE_RESOLUTION = 2.0 ** -13
 
 #: Default length of a tare window: 100 samples = 0.1 s at the 1 kHz control rate (§7.1),
@@ -123,6 +126,11 @@ class ForceTorqueSensor:
         fq = _v.spec("force_resolution", force_resolution, 3, nonnegative=True)
         tq = _v.spec("torque_resolution", torque_resolution, 3, nonnegative=True)
         self.resolution = _v.frozen(np.concatenate([fq, tq]))
+        if (self.resolution > self.range).any():  # a reading would round beyond the range
+            j = int(np.argmax(self.resolution > self.range))
+            name = "force_resolution" if j < 3 else "torque_resolution"
+            raise ValueError(f"{name}: {self.resolution[j]:g} is coarser than the range "
+                             f"{self.range[j]:g} of axis {j}")
         self.noise_std = _v.spec("noise_std", noise_std, 6, nonnegative=True)
         self.bias = _v.spec("bias", bias, 6)
         self.drift = _v.spec("drift", drift, 6)
