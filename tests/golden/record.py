@@ -55,10 +55,10 @@ TF1 = {("master_base", "stylus"): "/master/stylus", ("slave_base", "tool"): "/sl
 TF_EVERY = 20
 
 
-def rows_arrays(name: str) -> dict[str, np.ndarray]:
-    """The case's 2 s of loop rows in the golden layout (see the module docstring)."""
+def loop_rows(name: str) -> tuple[np.ndarray, list]:
+    """The case's 2 s of loop rows (as ``TeleopLoop.run`` gives them, blocks of
+    BLOCK_TICKS) and events (stamped in whole nanoseconds, as the log does)."""
     from twin import scenarios
-    from twin.log.ticks import TELEOP_LAYOUT
     from twin.teleop.loop import BLOCK_TICKS, TeleopLoop
 
     scenario, sets = CASES[name]
@@ -67,10 +67,17 @@ def rows_arrays(name: str) -> dict[str, np.ndarray]:
     n, out, events = round(cfg.duration / cfg.control_dt), [], []
     while n > 0:
         k = min(n, BLOCK_TICKS)
-        out.append(loop.run(k).copy())
-        events += [[round(t * 1e9) / 1e9, lv, tx] for t, lv, tx in loop.pop_events()]  # ns
+        out.append(loop.run(k).copy())  # run() reuses its buffer
+        events += [[round(t * 1e9) / 1e9, lv, tx] for t, lv, tx in loop.pop_events()]
         n -= k
-    rows = np.concatenate(out)
+    return np.concatenate(out), events
+
+
+def rows_arrays(name: str) -> dict[str, np.ndarray]:
+    """The case's loop rows in the golden layout (see the module docstring)."""
+    from twin.log.ticks import TELEOP_LAYOUT
+
+    rows, events = loop_rows(name)
     t = np.round(rows[:, 0] * 1e9) / 1e9  # format 1 stamped integer nanoseconds
     arrays: dict[str, np.ndarray] = {}
     for topic, fields in FORMAT1.items():
