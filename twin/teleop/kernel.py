@@ -817,3 +817,14 @@ def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, 
     _mujoco_warnings(t, ls, mjb[10], ev)
     ls[LS_TICK] = ls[LS_TICK] + 1.0
     ls[LS_TIME] = t
+
+
+@njit
+def tick_close_open(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+                    noise, rows, ev, flt, tk, xio):
+    """:func:`tick_close` of this tick and :func:`tick_open` of the next in one call (one
+    dispatch from Python instead of two, within a block)."""
+    tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
+               tk, xio)
+    tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
+              tk, xio)

@@ -433,23 +433,41 @@ class TeleopLoop:
         self._xio = np.zeros(K.XIO_SIZE)
         self._block = (None, None, 0, 0)  # op, push, ticks, ticks done
         self._failing = {"master": False, "slave": False}
+        self._kt = np.ascontiguousarray(self.motors.kt)
 
     def _run_ticks(self, n: int) -> np.ndarray:
+        """``n`` ticks with the user's controllers called between the halves of each; the
+        close of one tick and the open of the next are one kernel call."""
         self._block = self._block_inputs(n) + (n, 0)
-        for _ in range(n):
-            self.begin_tick()
-            t = self._tk[K.TK_T]
-            commands = {}
-            for side, c in self._users.items():
-                if self._tk[K.TK_RAISED] != 0.0:  # an injected controller-exception
-                    break
-                if side == "slave" and self.watchdog.kernel_state[0] != 0.0:
-                    continue  # tripped: the safety layer holds the slave, yours not asked
-                obs = self.master_observation() if side == "master" else \
-                    self.slave_observation()
-                commands[side] = self._checked(c, obs, t)
-            self.end_tick(**commands)
+        self.begin_tick()
+        for j in range(n):
+            self._set_commands(**self._ask())
+            op, push, _, k = self._block
+            if j < n - 1:
+                K.tick_close_open(k, self._fn, self._addr[0], self._addr[1], self._lp,
+                                  self._ls, self._mjb, self._idx, self._dev, self._ctl,
+                                  self._gsd, self._mgd, op, push, self.watchdog.kernel_state,
+                                  self._noise, self.rows, self._ev, self._faults, self._tk,
+                                  self._xio)
+            else:
+                self._close()
+            self._closed()
+        self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
+
+    def _ask(self) -> dict:
+        """The commands of the user's controllers on the open tick (``_FAILED`` for one
+        that gave none); a side not asked keeps the built-in command (or hold)."""
+        commands = {}
+        t = self._tk[K.TK_T]
+        for side, c in self._users.items():
+            if self._tk[K.TK_RAISED] != 0.0:  # an injected controller-exception
+                break
+            if side == "slave" and self.watchdog.kernel_state[0] != 0.0:
+                continue  # tripped: the safety layer holds the slave, yours not asked
+            obs = self.master_observation() if side == "master" else self.slave_observation()
+            commands[side] = self._checked(c, obs, t)
+        return commands
 
     def _checked(self, c, obs, t):
         """The command of user controller ``c``, or None (and an event at the first of a
@@ -502,6 +520,14 @@ class TeleopLoop:
         """Finish the tick :meth:`begin_tick` began (``kernel.tick_close``) with the master
         currents (7,: A) and/or slave torques (6,: N m) given (None: the built-in one's;
         ``_FAILED``: the controller produced none, the watchdog trips); returns its row."""
+        self._set_commands(master, slave)
+        k = self._block[3]
+        self._close()
+        self._closed()
+        self.controller_time.append(self.rows[k:k + 1, _TIMING].copy())
+        return self.rows[k]
+
+    def _set_commands(self, master=None, slave=None) -> None:
         tk = self._tk
         if master is not None:
             if master is _FAILED:
@@ -510,7 +536,7 @@ class TeleopLoop:
                 tk[K.TK_TAU:K.TK_TAU + 7] = 0.0
             else:  # an injected master-tau-nan (control() wrote NaN) reaches yours too
                 nan = not np.all(np.isfinite(tk[K.TK_TAU:K.TK_TAU + 7]))
-                tk[K.TK_TAU:K.TK_TAU + 7] = master * self.motors.kt  # N m, as the kernel's
+                tk[K.TK_TAU:K.TK_TAU + 7] = master * self._kt  # N m, as the kernel's
                 if nan:
                     tk[K.TK_TAU:K.TK_TAU + 7] = math.nan
         if slave is not None and slave is not _FAILED:
@@ -522,14 +548,20 @@ class TeleopLoop:
         elif self._lp[K.LP_DEADLINE] > 0.0 and tk[K.TK_PRODUCED] != 0.0 and \
                 _monotonic() - self._xio[K.XIO_T0] > self._lp[K.LP_DEADLINE]:
             tk[K.TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
-        op, push, n, k = self._block
+
+    def _close(self) -> None:
+        op, push, _, k = self._block
         K.tick_close(k, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
                      self._idx, self._dev, self._ctl, op, push, self.watchdog.kernel_state,
-                     self.rows, self._ev, self._faults, tk, self._xio)
+                     self.rows, self._ev, self._faults, self._tk, self._xio)
+
+    def _closed(self) -> None:
+        """After a tick's close: the next tick of the block, the events as text."""
+        op, push, n, k = self._block
         self._block = (op, push, n, k + 1)
         self._events_to_text()
-        self.controller_time.append(self.rows[k:k + 1, _TIMING].copy())
-        return self.rows[k]
+        self._ls[K.LS_EVENTS] = 0.0
+        self._ls[K.LS_DROPPED] = 0.0
 
     def step(self, n: int = BLOCK_TICKS) -> np.ndarray:
         """``run(n)``: the entry point ``twin run`` drives (a test may wrap it)."""
