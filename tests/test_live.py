@@ -137,10 +137,11 @@ def test_port_in_use(tmp_path):
         r = subprocess.run([sys.executable, "-m", "twin.cli", "run", "idle", "--duration",
                             "0.1", "--live", "--port", str(port), "--out", str(tmp_path / "o"),
                             "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 1
-    err = [ln for ln in r.stderr.splitlines() if not ln.startswith("twin run: compiling")]
-    assert len(err) == 1 and "address already in use" in err[0] and f":{port}" in err[0], err
-    assert not (tmp_path / "o" / "idle.mcap").exists()  # refused before the log
+    assert r.returncode == 2  # an argument naming a port another server holds
+    err = r.stderr.splitlines()
+    assert err == [f"twin run: --port: cannot listen on 127.0.0.1:{port} (Address already "
+                   f"in use; another server may hold it)"], err
+    assert not (tmp_path / "o").exists()  # refused before the output folder
 
 
 # -- the server: a WebSocket client subscribes to /tf -------------------------------------------

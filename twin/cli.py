@@ -317,13 +317,35 @@ def _live_options(args):
         raise LiveError(f"--viewer: {display_problem()}")
     from .live.server import DEFAULT_HOST, DEFAULT_PORT
 
+    if args.live and args.foxglove_rate == 0:
+        raise UsageError("--foxglove-rate: 0 publishes nothing to serve with --live (give a "
+                         "rate > 0, or drop --live)")
     try:
-        return LiveOptions(rate=1.0 if args.rate is None else args.rate, serve=args.live,
+        opts = LiveOptions(rate=1.0 if args.rate is None else args.rate, serve=args.live,
                            host=DEFAULT_HOST if args.host is None else args.host,
                            port=DEFAULT_PORT if args.port is None else args.port,
                            viewer=args.viewer)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if opts.serve and opts.port:
+        _check_port_free(opts.host, opts.port)
+    return opts
+
+
+def _check_port_free(host: str, port: int) -> None:
+    """UsageError when ``host:port`` cannot be bound now (another server on it): said before
+    the output folder and the kernels, not after.  A race with another process binding it in
+    between still ends in the server's own one-line error (exit 1)."""
+    import socket
+
+    try:
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is free
+            s.bind((host, port))
+    except OSError as e:
+        raise UsageError(f"--port: cannot listen on {host}:{port} "
+                         f"({e.strerror or e}; another server may hold it)") from None
 
 
 def _remove_empty_dir(out, created: bool) -> None:
