@@ -202,7 +202,7 @@ def _run(args, parser) -> int:
                      args.duration / RUN_REAL_TIME_FACTOR)
     if live is not None and args.duration is not None and math.isfinite(args.duration) \
             and args.duration > 0:
-        check_budget("--duration", f"{args.duration:g} s simulated at --rate {live.rate:g}",
+        check_budget("--rate", f"{args.duration:g} s simulated at --rate {live.rate:g}",
                      RUN_BASE_BYTES + RUN_BYTES_PER_S * args.duration, args.duration / live.rate)
     params = scenarios.parameters(args.scenario, args.set, args.duration, args.seed)
     if args.fault:
@@ -219,7 +219,7 @@ def _run(args, parser) -> int:
     check_budget("--duration", f"{duration:g} s simulated",
                  RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / RUN_REAL_TIME_FACTOR)
     if live is not None:
-        check_budget("--duration", f"{duration:g} s simulated at --rate {live.rate:g}",
+        check_budget("--rate", f"{duration:g} s simulated at --rate {live.rate:g}",
                      RUN_BASE_BYTES + RUN_BYTES_PER_S * duration, duration / live.rate)
     from .sim.models import check_models
 
