@@ -211,3 +211,14 @@ def test_twin_run_with_the_computed_torque_controller(capsys, tmp_path):
     s = json.loads((tmp_path / "free-motion.summary.json").read_text())
     assert s["parameters"]["controllers"] == {"slave": f"{EX}.computed_torque:Controller"}
     assert s["controller_time_us"]["median"] > 20.0  # the Python controller ran each tick
+
+
+def test_a_numba_compiled_function_is_a_controller():
+    import numba
+
+    @numba.njit
+    def constant(t, T_cmd, q, ft):
+        return np.full(6, 0.5)  # N m
+
+    rows, loop = _run("free-motion", 0.05, {"slave": constant})
+    assert np.all(rows[:, EFFORT_S:EFFORT_S + 6] == 0.5)
