@@ -412,3 +412,18 @@ def test_cli_refuses_a_format_1_log_in_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and err.startswith("twin report: RUN:")
     assert str(old) in err and "log format 1" in err and "log format 2 only" in err
     assert not (tmp_path / "r" / "report.html").exists()
+
+
+def test_a_run_that_ends_before_its_pushes_is_not_evaluated(tmp_path_factory, capsys):
+    """A force-feedback run shorter than its first push: each push and the pattern are "not
+    evaluated" (None), not a failure; the page and the one-screen summary say so."""
+    from twin.report import summary
+
+    log = _log(tmp_path_factory, "force-feedback", [], 0.5, "short_ff")
+    out = log.parent / "report"
+    m = build_report(log, out)
+    ff = m["force_feedback"]
+    assert ff["passed"] is None and all(p["passed"] is None for p in ff["pushes"])
+    assert "not evaluated" in (out / "report.html").read_text()
+    summary.main([str(log.parent.parent)])
+    assert "x: not evaluated" in capsys.readouterr().out

@@ -120,7 +120,9 @@ def run(args) -> int:
             line += (f", position RMS {tr['position_rms_total_m'] * 1e3:.2f} mm, orientation "
                      f"RMS {tr['orientation_rms_deg']:.2f} deg" + (f", lag {lag}" if lag else ""))
         if m.get("force_feedback"):
-            line += f", pattern {'PASS' if m['force_feedback']['passed'] else 'FAIL'}"
+            from .tables import verdict
+
+            line += f", pattern {verdict(m['force_feedback']['passed'])}"
         lines.append(line)
     print("; ".join(lines) + f"; wrote {out / 'report.html'} and {out / 'metrics.json'}")
     return 0

@@ -262,8 +262,8 @@ def force_feedback(run, params: dict, tare: dict) -> dict | None:
             entry["sensor_axis"] = f"{'+' if sign > 0 else '-'}{name}"
         if not m.any():
             entry.update(mean_abs_current_A=None, mean_current_A=None,
-                         near_zero_over_loaded=None, loaded_spread=None, passed=False,
-                         note="hold not in the log")
+                         near_zero_over_loaded=None, loaded_spread=None, passed=None,
+                         note="hold not in the log: not evaluated")
             pushes.append(entry)
             continue
         signed = np.nanmean(cur[m], axis=0)
@@ -293,8 +293,10 @@ def force_feedback(run, params: dict, tare: dict) -> dict | None:
                 entry["rendered_force_N"] = [_f(v) for v in np.nanmean(wc["force"][mw], axis=0)]
                 entry["rendered_torque_Nm"] = [_f(v) for v in np.nanmean(wc["torque"][mw], 0)]
         pushes.append(entry)
+    verdicts = [p["passed"] for p in pushes]  # None: the push is not in the log
+    passed = None if None in verdicts else all(verdicts)
     return {"tolerance": PATTERN_TOL, "pushes": pushes, "sensor_to_master": amap,
-            "passed": all(p["passed"] for p in pushes)}
+            "passed": passed}
 
 
 def contact(run, params: dict, tare: dict) -> dict | None:

@@ -38,6 +38,7 @@ def _line(name: str, m: dict) -> str:
     if "force_feedback" in m:
         ff = m["force_feedback"]["pushes"]
         extra = "pushes " + ", ".join(
+            f"{p['master_axis']}: not evaluated" if p["passed"] is None else
             f"{p['master_axis']}: {'pass' if p['passed'] else 'FAIL'} "
             f"(near-zero {100 * p['near_zero_over_loaded']:.1f}%, "
             f"spread {100 * p['loaded_spread']:.1f}%)" for p in ff)

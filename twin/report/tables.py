@@ -126,7 +126,7 @@ def pushes(ff):
                      ", ".join(num(v, digits=3) for v in rf) + " N" if rf else DASH,
                      *[num(cur.get(n), 1e3, 1) for n in names],
                      pct(p.get("near_zero_over_loaded")), pct(p.get("loaded_spread")),
-                     ("PASS" if p["passed"] else "FAIL") + f" ({ff['tolerance']:.0%})"])
+                     verdict(p["passed"]) + f" ({ff['tolerance']:.0%})"])
     return header, rows
 
 
@@ -144,3 +144,8 @@ def contact(cs, labels):
             ("master stable (<= 5 rad/s, no error event)", "master_stable", 1, 0, ""))
     rows = [[label] + [num(c.get(k), sc, d, u) for c in cs] for label, k, sc, d, u in spec]
     return ["", *labels], rows
+
+
+def verdict(passed: bool | None) -> str:
+    """A pattern check's outcome: PASS, FAIL, or "not evaluated" (None: not in the log)."""
+    return "not evaluated" if passed is None else "PASS" if passed else "FAIL"
