@@ -43,7 +43,7 @@ SHARE = 0.25
 
 
 #: px: the lowest strip that holds a legend row, axes and a tick row in a legible font;
-#: frames under MIN_HEIGHT / SHARE (192 px) high get no strip.
+#: frames under about MIN_HEIGHT / SHARE (188 px: the height rounds to even rows) get none.
 MIN_HEIGHT = 48
 
 
