@@ -3,7 +3,9 @@
 :class:`LiveServer` advertises the log's Foxglove-facing channels (the same topics,
 schemas and message bytes as the MCAP: ``twin.log.fox`` encodes both) and, after each block,
 publishes the block's rows at the log's Foxglove rate, stamped with simulated time (ns, as
-in the log, so a live view and the log's playback look the same): the pose, joint-state,
+in the log, so a live view and the log's playback look the same, but for the body frames
+and arrows, which the server sends on every published row and the log keeps on every third,
+``twin.teleop.run.DERIVED_EVERY``): the pose, joint-state,
 motor and wrench topics and ``/tf`` (with the body frames), ``/forces``, ``/events``, and
 ``/scene`` when a client subscribes to it and every :data:`SCENE_EVERY` s of wall time (a
 client that connects mid-run gets the geometry too).  One server per run, on its own
