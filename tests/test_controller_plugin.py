@@ -205,12 +205,15 @@ def test_twin_run_with_a_bad_controller_exits_2_naming_it(spec, text, capsys, tm
 def test_twin_run_with_the_computed_torque_controller(capsys, tmp_path):
     import json
 
-    code = cli.main(["run", "free-motion", "--duration", "0.3", "--out", str(tmp_path),
+    from twin.log import read_run
+
+    code = cli.main(["run", "free-motion", "--duration", "1.0", "--out", str(tmp_path),
                      "--quiet", "--controller", f"slave={EX}.computed_torque:Controller"])
     assert code == 0
     s = json.loads((tmp_path / "free-motion.summary.json").read_text())
     assert s["parameters"]["controllers"] == {"slave": f"{EX}.computed_torque:Controller"}
-    assert s["controller_time_us"]["median"] > 20.0  # the Python controller ran each tick
+    # the log is computed torque's: no PD lag (the built-in's is 17.5 ms)
+    assert tracking(read_run(tmp_path / "free-motion.mcap"))[0]["lag_ms"] <= 5.0
 
 
 def test_a_numba_compiled_function_is_a_controller():

@@ -20,6 +20,8 @@ one record of the tick (``tk``: readings, commands, flags) from one to the next:
 
 Every equation is a kernel of its own module (twin.hardware, twin.controllers,
 twin.kinematics, twin.sim.operator, twin.sim.gravity); this module only sequences them.
+:func:`tick_open` and :func:`tick_close` run the same steps as two halves of one tick, for
+a controller of the user's own called from Python between them (twin.controllers.interface).
 The argument groups (tuples of arrays) are built once by :class:`twin.teleop.loop.TeleopLoop`,
 which documents them; the integer and float slots of the loop state are named below.
 """

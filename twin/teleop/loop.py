@@ -4,7 +4,10 @@
 and runs them in blocks of ticks compiled as one kernel (:func:`twin.teleop.kernel.run_block`:
 ``mj_step1`` -> sense -> control -> guard -> actuate -> record -> ``mj_step2`` per tick).
 Python runs once per block: it evaluates the operator's script and the pushes for the
-block's times, draws the F/T noise, and turns the kernel's event codes into text.
+block's times, draws the F/T noise, and turns the kernel's event codes into text.  With a
+controller of the user's own for a side (``controllers=``; twin.controllers.interface),
+the loop runs tick by tick instead: the tick's two compiled halves (``kernel.tick_open``,
+``kernel.tick_close``) with that controller called from Python between them.
 
 The kernel sees everything as arrays that the Python objects own (``kernel_state`` /
 ``kernel_params`` of the encoders, drives, motors, F/T sensor, watchdog and controllers),
