@@ -200,8 +200,6 @@ def test_twin_run_with_a_bad_controller_exits_2_naming_it(spec, text, capsys, tm
     assert not out.exists()  # refused before anything was made
 
 
-@pytest.mark.xfail(strict=True, reason="needs run_scenario to pass params['controllers'] "
-                   "to TeleopLoop (twin/teleop/run.py, the lead's; see the report)")
 def test_twin_run_with_the_computed_torque_controller(capsys, tmp_path):
     import json
 

@@ -90,7 +90,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     if sink is not None:
         sink.meta, foxglove_rate, live = meta, 0.0, None
     start = time.perf_counter()
-    loop = TeleopLoop(cfg, script, push)
+    loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
     for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
         loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
                     value=float(f["value"] or 0))
