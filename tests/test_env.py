@@ -144,7 +144,7 @@ def test_a_nan_action_is_caught_by_the_safety_layer():
     env.step(bad)
     loop = env.loop
     assert loop.watchdog.trips == 1
-    assert any(lvl == "error" and "controller: slave" in text and "non-finite" in text
+    assert any(lvl == "error" and "controller: slave TeleopEnv.step returned a non-finite" in text
                for _, lvl, text in loop.events)
     row = loop.rows[20]
     assert np.all(np.isfinite(row[EFFORT_S:EFFORT_S + 6]))  # the hold's torques, not NaN
@@ -202,3 +202,19 @@ def test_gymnasium_reset_seed_reproduces_an_episode():
     # GymTeleopEnv(seed=s) seeds its first episode as reset(seed=s) does
     obs, _ = GymTeleopEnv(seed=11, ticks=15).reset()
     np.testing.assert_array_equal(obs["ft"], eps[0][:6])
+
+
+def test_the_other_side_can_be_a_given_controller():
+    calls = []
+
+    def still(t, counts, wrench):  # a master that commands no current
+        calls.append(t)
+        return np.zeros(7)
+
+    env = TeleopEnv(ticks=20, other=still)
+    _episode(env, _pd, 20)
+    assert len(calls) == 20
+    current = L.column("/master/motors", "current")
+    zero = DriveBank.master().command(np.zeros(7)).current  # the D/A's zero code's current
+    np.testing.assert_array_equal(env.loop.rows[:20, current:current + 7],
+                                  np.tile(zero, (20, 1)))

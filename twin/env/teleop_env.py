@@ -168,7 +168,7 @@ class TeleopEnv(dm_env.Environment):
             episode_seed = int(self._seeds.integers(0, 2**31 - 1))
         p = dict(self.params, seed=self.scenario.schema["seed"].check("seed", episode_seed))
         cfg, script, push = self.scenario.build(p)
-        users = {self.side: self._policy}
+        users = {self.side: self._policy()}
         if self.other is not None:
             users[[s for s in SIDES if s != self.side][0]] = self.other
         self.loop = loop = TeleopLoop(cfg, script, push, controllers=users)
@@ -181,10 +181,15 @@ class TeleopEnv(dm_env.Environment):
         self._tau_render = loop._tk[_K.TK_TAU:_K.TK_TAU + 7].tolist()
         return dm_env.restart(_observation(loop, self.side))
 
-    def _policy(self, *obs) -> np.ndarray:
-        """The agent's action of this tick, as the loop's user controller of the side (so
-        that the safety layer checks it as it checks any controller's)."""
-        return self._action
+    def _policy(self):
+        """The agent's action of this tick as the loop's user controller of the side, so
+        that the safety layer checks it as it checks any controller's (its events name it
+        ``TeleopEnv.step``)."""
+        def action(*obs):
+            return self._action
+
+        action.__name__ = "TeleopEnv.step"
+        return action
 
     def step(self, action) -> dm_env.TimeStep:
         """Close the open tick with ``action`` (the side's command), open the next one.
