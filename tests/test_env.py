@@ -103,10 +103,10 @@ def test_the_master_reward_is_minus_the_torque_error_to_the_built_in_renderer():
     env.reset()
     drives, kt = DriveBank.master(), env.loop.motors.kt
     for _ in range(1030):  # the built-in renderer's currents, to the push
-        env.step(np.array(env._tau_render) / kt)
+        env.step(env.renderer_torques / kt)
     gaps_builtin, gaps_zero = [], []
     for k in range(30):
-        tau = np.array(env._tau_render)
+        tau = env.renderer_torques
         assert np.linalg.norm(tau) > 1e-3
         action = tau / kt if k % 2 == 0 else np.zeros(7)
         r = env.step(action).reward

@@ -10,24 +10,25 @@ termination.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
+from numpy.typing import ArrayLike
 
-from .teleop_env import TeleopEnv
+from .teleop_env import ControllerLike, TeleopEnv
 
 
 class GymTeleopEnv(gym.Env):
     """One side of the twin as a ``gymnasium.Env`` (one step = one 1 ms tick).
 
     Args:
+        scenario, params, side, ticks, other, reward: as :class:`TeleopEnv`'s.
         seed: seeds the episodes until ``reset(seed=...)`` reseeds them; None: drawn from
             the operating system's entropy (Gymnasium's convention).
-        **kwargs: as :class:`TeleopEnv` (``scenario``, ``params``, ``side``, ``ticks``,
-            ``other``, ``reward``); its ``seed`` is this one.
 
     Each ``reset`` runs a fresh loop seeded by the next number of the environment's
     generator, which ``reset(seed=s)`` reseeds: the same ``s`` gives the same episode.
@@ -35,8 +36,12 @@ class GymTeleopEnv(gym.Env):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, seed: int | None = None, **kwargs: Any) -> None:
-        self.env = TeleopEnv(**kwargs)
+    def __init__(self, scenario: str = "free-motion",
+                 params: Mapping[str, object] | Iterable[str] | None = None,
+                 side: str = "slave", seed: int | None = None, ticks: int | None = None,
+                 other: ControllerLike | None = None,
+                 reward: str | None = "default") -> None:
+        self.env = TeleopEnv(scenario, params, side, ticks=ticks, other=other, reward=reward)
         spec = self.env.action_spec()
         self.action_space = spaces.Box(spec.minimum, spec.maximum, spec.shape, np.float64)
         self.observation_space = spaces.Dict(
@@ -51,7 +56,7 @@ class GymTeleopEnv(gym.Env):
         ts = self.env.reset(episode_seed=int(self.np_random.integers(0, 2**31 - 1)))
         return ts.observation, {}
 
-    def step(self, action) -> tuple[dict, float, bool, bool, dict]:
+    def step(self, action: ArrayLike) -> tuple[dict, float, bool, bool, dict]:
         if self.env.loop is None:
             raise RuntimeError("step: call reset() first")
         ts = self.env.step(action)

@@ -14,11 +14,12 @@ twin/_jit.py ``_NOT_COMPILED_DIRS``): it runs the loop's compiled halves from Py
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 
 import dm_env
 import numpy as np
 from dm_env import specs
+from numpy.typing import ArrayLike
 
 from twin import scenarios
 from twin.hardware import DriveBank
@@ -31,6 +32,10 @@ SIDES = ("master", "slave")
 REWARDS = ("tracking", "force")
 #: The reward each side gets unless ``reward=`` says otherwise.
 DEFAULT_REWARD = {"slave": "tracking", "master": "force"}
+
+#: A controller of the other side: a spec ``PKG.MOD:NAME``, a class, an instance with
+#: ``step`` (or ``__call__``), or a function (twin.controllers.interface).
+ControllerLike = str | type | Callable[..., ArrayLike]
 
 _EFFORT_M = _L.column("/master/joint_state", "effort")
 _TIMING = _L.column("/loop/timing", "controller_s")
@@ -99,7 +104,7 @@ class TeleopEnv(dm_env.Environment):
     def __init__(self, scenario: str = "free-motion",
                  params: Mapping[str, object] | Iterable[str] | None = None,
                  side: str = "slave", seed: int | None = None, ticks: int | None = None,
-                 other: object | None = None, reward: str | None = "default") -> None:
+                 other: ControllerLike | None = None, reward: str | None = "default") -> None:
         if side not in SIDES:
             raise ValueError(f"side: {side!r} is unknown; choose master or slave")
         if reward == "default":
@@ -191,7 +196,7 @@ class TeleopEnv(dm_env.Environment):
         action.__name__ = "TeleopEnv.step"
         return action
 
-    def step(self, action) -> dm_env.TimeStep:
+    def step(self, action: ArrayLike) -> dm_env.TimeStep:
         """Close the open tick with ``action`` (the side's command), open the next one.
 
         A non-finite action is caught by the safety layer as a user controller's bad value
@@ -220,6 +225,14 @@ class TeleopEnv(dm_env.Environment):
             self._reset_next = True
             return dm_env.truncation(np.float64(reward), obs)
         return dm_env.transition(np.float64(reward), obs)
+
+    @property
+    def renderer_torques(self) -> np.ndarray:
+        """(7,) the built-in renderer's motor torques on the open tick (N m, A1..A7): what
+        the ``force`` reward compares the delivered torques with; ``/ loop.motors.kt`` are
+        the currents it would command (not an observation: the real master's computer
+        has no second renderer)."""
+        return np.array(self._tau_render)
 
     def tracking_error(self) -> float:
         """The slave tool point's distance to its pose command on the open tick (m): the
