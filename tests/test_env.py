@@ -218,3 +218,26 @@ def test_the_other_side_can_be_a_given_controller():
     zero = DriveBank.master().command(np.zeros(7)).current  # the D/A's zero code's current
     np.testing.assert_array_equal(env.loop.rows[:20, current:current + 7],
                                   np.tile(zero, (20, 1)))
+
+
+def test_an_episode_logged_is_its_ticks_and_events(tmp_path):
+    from twin.log import read_run
+
+    env = TeleopEnv(ticks=160, seed=5, log_dir=tmp_path)
+    env.reset()
+    rows = []
+    for k in range(160):
+        ts = env.step(_pd(_obs(env)))
+        rows.append(env.loop.rows[k % 50].copy())
+    assert ts.last()
+    env.reset()  # the second episode's log, cut by close: interrupted
+    for _ in range(10):
+        env.step(_pd(_obs(env)))
+    env.close()
+    run = read_run(tmp_path / "free-motion-0000.mcap")
+    assert run.status == "completed"
+    np.testing.assert_array_equal(run.rows(), np.array(rows))  # 3 blocks and 10 ticks
+    assert any("F/T sensor tared" in text for _, _, text in run.events())  # at 0.15 s
+    assert run.metadata["scenario"]["env"]["side"] == "slave"
+    cut = read_run(tmp_path / "free-motion-0001.mcap")
+    assert cut.status == "interrupted" and len(cut.rows()) == 10  # the ticks closed

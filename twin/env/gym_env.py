@@ -10,6 +10,7 @@ termination.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -26,7 +27,7 @@ class GymTeleopEnv(gym.Env):
     """One side of the twin as a ``gymnasium.Env`` (one step = one 1 ms tick).
 
     Args:
-        scenario, params, side, ticks, other, reward: as :class:`TeleopEnv`'s.
+        scenario, params, side, ticks, other, reward, log_dir: as :class:`TeleopEnv`'s.
         seed: seeds the episodes until ``reset(seed=...)`` reseeds them; None: drawn from
             the operating system's entropy (Gymnasium's convention).
 
@@ -40,8 +41,10 @@ class GymTeleopEnv(gym.Env):
                  params: Mapping[str, object] | Iterable[str] | None = None,
                  side: str = "slave", seed: int | None = None, ticks: int | None = None,
                  other: ControllerLike | None = None,
-                 reward: str | None = "default") -> None:
-        self.env = TeleopEnv(scenario, params, side, ticks=ticks, other=other, reward=reward)
+                 reward: str | None = "default",
+                 log_dir: str | os.PathLike | None = None) -> None:
+        self.env = TeleopEnv(scenario, params, side, ticks=ticks, other=other, reward=reward,
+                             log_dir=log_dir)
         spec = self.env.action_spec()
         self.action_space = spaces.Box(spec.minimum, spec.maximum, spec.shape, np.float64)
         self.observation_space = spaces.Dict(

@@ -14,7 +14,9 @@ twin/_jit.py ``_NOT_COMPILED_DIRS``): it runs the loop's compiled halves from Py
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 
 import dm_env
 import numpy as np
@@ -60,14 +62,20 @@ def _observation(loop: TeleopLoop, side: str) -> dict[str, np.ndarray]:
     return {"t": np.array(t), "T_cmd": T_cmd, "q": q, "ft": ft}
 
 
-def _advance(loop: TeleopLoop, commands: dict) -> np.ndarray:
+def _advance(loop: TeleopLoop, commands: dict,
+             between: Callable[[int, bool], None] | None = None,
+             split: bool = False) -> np.ndarray:
     """``loop.end_tick(**commands)`` then ``loop.begin_tick()``, returning the closed tick's
     row: within a block of ticks the close of one and the open of the next are one kernel
     call (``kernel.tick_close_open``), as ``TeleopLoop._run_ticks`` makes them; at a
-    block's end (the next block's operator inputs are computed first) the two calls."""
+    block's end (the next block's operator inputs are computed first), or if ``split``,
+    the two calls, with ``between(k, block_end)`` called between them (k: the closed
+    tick's index in ``loop.rows``; the log takes the block there)."""
     op, push, n, k = loop._block
-    if k >= n - 1:
+    if split or k >= n - 1:
         row = loop.end_tick(**commands)
+        if between is not None:
+            between(k, k >= n - 1)
         loop.begin_tick()
         return row
     loop._set_commands(**commands)
@@ -99,12 +107,17 @@ class TeleopEnv(dm_env.Environment):
             function; docs/teleop.md), None: the built-in one.
         reward: ``"tracking"``, ``"force"`` or None (0); default: tracking for the slave,
             force for the master (docs/env.md, "Reward").
+        log_dir: if given, each episode is logged as ``twin run`` logs a run, to
+            ``log_dir/SCENARIO-NNNN.mcap`` (NNNN the episode's number from 0; the log's
+            rows are the episode's ticks, its events the loop's: ``loop.events`` is then
+            emptied as they are written); None: no log.
     """
 
     def __init__(self, scenario: str = "free-motion",
                  params: Mapping[str, object] | Iterable[str] | None = None,
                  side: str = "slave", seed: int | None = None, ticks: int | None = None,
-                 other: ControllerLike | None = None, reward: str | None = "default") -> None:
+                 other: ControllerLike | None = None, reward: str | None = "default",
+                 log_dir: str | os.PathLike | None = None) -> None:
         if side not in SIDES:
             raise ValueError(f"side: {side!r} is unknown; choose master or slave")
         if reward == "default":
@@ -134,6 +147,9 @@ class TeleopEnv(dm_env.Environment):
         self._action_spec = self._bounds()
         self._obs_spec = _observation_spec(side)
         self.loop: TeleopLoop | None = None
+        self.log_dir = None if log_dir is None else Path(log_dir)
+        self._log = None
+        self.episodes = 0  # episodes begun
         self._action = None
         self._k = 0
         self._reset_next = True
@@ -176,12 +192,16 @@ class TeleopEnv(dm_env.Environment):
         users = {self.side: self._policy()}
         if self.other is not None:
             users[[s for s in SIDES if s != self.side][0]] = self.other
+        self._close_log("interrupted", "reset before the episode's end")
         self.loop = loop = TeleopLoop(cfg, script, push, controllers=users)
         for f in p.get("faults", []):  # scripted faults, as twin run injects them
             loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
                         value=f.get("value") or 0.0)
         self._k = 0
         self._reset_next = False
+        if self.log_dir is not None:
+            self._open_log(p)
+        self.episodes += 1
         loop.begin_tick()
         self._tau_render = loop._tk[_K.TK_TAU:_K.TK_TAU + 7].tolist()
         return dm_env.restart(_observation(loop, self.side))
@@ -209,7 +229,9 @@ class TeleopEnv(dm_env.Environment):
             raise ValueError(f"action: shape {a.shape}, expected {self._action_spec.shape}")
         loop = self.loop
         self._action = a
-        row = _advance(loop, loop._ask())
+        last = self._k + 1 >= self.ticks
+        row = _advance(loop, loop._ask(), self._write if self._log is not None else None,
+                       split=last and self._log is not None)
         e = row[_EFFORT_M:_EFFORT_M + 7].tolist()
         force_err = math.sqrt(sum((x - y) ** 2 for x, y in zip(e, self._tau_render, strict=True)))
         self._tau_render = loop._tk[_K.TK_TAU:_K.TK_TAU + 7].tolist()
@@ -221,8 +243,9 @@ class TeleopEnv(dm_env.Environment):
         else:
             reward = 0.0
         self._k += 1
-        if self._k >= self.ticks:
+        if last:
             self._reset_next = True
+            self._close_log("completed")
             return dm_env.truncation(np.float64(reward), obs)
         return dm_env.transition(np.float64(reward), obs)
 
@@ -251,5 +274,33 @@ class TeleopEnv(dm_env.Environment):
         err = math.sqrt(err2)
         return err if math.isfinite(err) else math.inf
 
+    # -- the optional log ---------------------------------------------------------------------
+    def _open_log(self, p: dict) -> None:
+        from twin.log import RunLogger
+        from twin.teleop.loop import TF_FRAMES, static_frames
+
+        name = self.scenario.name
+        meta = {"scenario": name, "seed": p["seed"], "parameters": p,
+                "env": {"side": self.side, "episode": self.episodes, "ticks": self.ticks,
+                        "reward": self.reward_kind}}
+        self._log = RunLogger(self.log_dir / f"{name}-{self.episodes:04d}.mcap", meta,
+                              static_frames=static_frames(self.loop), tf_frames=TF_FRAMES,
+                              handle_signals=False)  # the caller's program owns its signals
+
+    def _write(self, k: int, block_end: bool) -> None:
+        """The rows of the block up to tick ``k`` (closed) and their events to the log."""
+        self._log.write_block(self.loop.rows[:k + 1], self.loop.pop_events())
+
+    def _close_log(self, status: str, reason: str = "") -> None:
+        if self._log is not None:
+            done = self.loop._block[3] if self.loop is not None else 0
+            if status != "completed" and done:  # the closed ticks of the unfinished block
+                rows = self.loop.rows[:done]
+                ev = [e for e in self.loop.pop_events() if e[0] <= rows[-1, 0]]
+                self._log.write_block(rows, ev)
+            self._log.close(status, reason)
+            self._log = None
+
     def close(self) -> None:
+        self._close_log("interrupted", "environment closed before the episode's end")
         self.loop = None
