@@ -160,6 +160,8 @@ def test_bad_arguments_and_actions_are_named():
         TeleopEnv(params=["amp_x=9"])  # outside its range
     with pytest.raises(ValueError, match="ticks"):
         TeleopEnv(ticks=0)
+    with pytest.raises(ValueError, match="other: no module 'mylab'"):
+        TeleopEnv(other="mylab.ctl:Renderer")
     env = TeleopEnv(ticks=5)
     env.reset()
     with pytest.raises(ValueError, match="action"):

@@ -141,6 +141,10 @@ class TeleopEnv(dm_env.Environment):
             ticks = round(cfg.duration / cfg.control_dt)
         elif isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 1:
             raise ValueError(f"ticks: must be a whole number >= 1, got {ticks!r}")
+        if isinstance(other, str):  # a bad spec is named now, not at the first reset
+            from twin.controllers.interface import check
+
+            check([s for s in SIDES if s != side][0], other, where="other")
         self.side, self.other, self.reward_kind, self.ticks = side, other, reward, ticks
         self.control_dt = cfg.control_dt
         self._seeds = np.random.default_rng(self.params["seed"])
