@@ -51,6 +51,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/kinematics.py
+	$(BIN)/python benchmarks/env.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check twin tests benchmarks

@@ -6,7 +6,8 @@ import importlib
 import pytest
 
 PACKAGES = ["twin.kinematics", "twin.hardware", "twin.controllers", "twin.sim", "twin.teleop",
-            "twin.log", "twin.scenarios", "twin.design", "twin.report", "twin.render"]
+            "twin.log", "twin.scenarios", "twin.design", "twin.report", "twin.render",
+            "twin.env"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 import pytest
 
 PACKAGES = ["twin.kinematics", "twin.hardware", "twin.controllers", "twin.sim",
-            "twin.scenarios", "twin.design", "twin.teleop", "twin.log"]
+            "twin.scenarios", "twin.design", "twin.teleop", "twin.log", "twin.env"]
 
 _VARIADIC = (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
 
