@@ -26,7 +26,6 @@ from numpy.typing import ArrayLike
 from twin import scenarios
 from twin.hardware import DriveBank
 from twin.log.ticks import TELEOP_LAYOUT as _L
-from twin.teleop import kernel as _K
 from twin.teleop.loop import TeleopLoop
 
 SIDES = ("master", "slave")
@@ -40,7 +39,6 @@ DEFAULT_REWARD = {"slave": "tracking", "master": "force"}
 ControllerLike = str | type | Callable[..., ArrayLike]
 
 _EFFORT_M = _L.column("/master/joint_state", "effort")
-_TIMING = _L.column("/loop/timing", "controller_s")
 _F64 = np.float64
 
 
@@ -60,33 +58,6 @@ def _observation(loop: TeleopLoop, side: str) -> dict[str, np.ndarray]:
         return {"t": np.array(t), "counts": counts, "wrench": wrench}
     t, T_cmd, q, ft = loop.slave_observation()
     return {"t": np.array(t), "T_cmd": T_cmd, "q": q, "ft": ft}
-
-
-def _advance(loop: TeleopLoop, commands: dict,
-             between: Callable[[int, bool], None] | None = None,
-             split: bool = False) -> np.ndarray:
-    """``loop.end_tick(**commands)`` then ``loop.begin_tick()``, returning the closed tick's
-    row: within a block of ticks the close of one and the open of the next are one kernel
-    call (``kernel.tick_close_open``), as ``TeleopLoop._run_ticks`` makes them; at a
-    block's end (the next block's operator inputs are computed first), or if ``split``,
-    the two calls, with ``between(k, block_end)`` called between them (k: the closed
-    tick's index in ``loop.rows``; the log takes the block there)."""
-    op, push, n, k = loop._block
-    if split or k >= n - 1:
-        row = loop.end_tick(**commands)
-        if between is not None:
-            between(k, k >= n - 1)
-        loop.begin_tick()
-        return row
-    loop._set_commands(**commands)
-    K = _K
-    K.tick_close_open(k, loop._fn, loop._addr[0], loop._addr[1], loop._lp, loop._ls,
-                      loop._mjb, loop._idx, loop._dev, loop._ctl, loop._gsd, loop._mgd, op,
-                      push, loop.watchdog.kernel_state, loop._noise, loop.rows, loop._ev,
-                      loop._faults, loop._tk, loop._xio)
-    loop._closed()
-    loop.controller_time.append(loop.rows[k:k + 1, _TIMING].copy())
-    return loop.rows[k]
 
 
 class TeleopEnv(dm_env.Environment):
@@ -207,7 +178,7 @@ class TeleopEnv(dm_env.Environment):
             self._open_log(p)
         self.episodes += 1
         loop.begin_tick()
-        self._tau_render = loop._tk[_K.TK_TAU:_K.TK_TAU + 7].tolist()
+        self._tau_render = loop.renderer_torques.tolist()
         return dm_env.restart(_observation(loop, self.side))
 
     def _policy(self):
@@ -234,11 +205,11 @@ class TeleopEnv(dm_env.Environment):
         loop = self.loop
         self._action = a
         last = self._k + 1 >= self.ticks
-        row = _advance(loop, loop._ask(), self._write if self._log is not None else None,
-                       split=last and self._log is not None)
+        row = loop.advance(loop.ask(), self._write if self._log is not None else None,
+                           split=last and self._log is not None)
         e = row[_EFFORT_M:_EFFORT_M + 7].tolist()
         force_err = math.sqrt(sum((x - y) ** 2 for x, y in zip(e, self._tau_render, strict=True)))
-        self._tau_render = loop._tk[_K.TK_TAU:_K.TK_TAU + 7].tolist()
+        self._tau_render = loop.renderer_torques.tolist()
         obs = _observation(loop, self.side)
         if self.reward_kind == "tracking":
             reward = -self.tracking_error()
@@ -269,7 +240,7 @@ class TeleopEnv(dm_env.Environment):
         d, s = loop.data, loop.slave_sim
         R = d.site_xmat[s.site_base].tolist()  # row-major 3x3
         b, p = d.site_xpos[s.site_base].tolist(), d.site_xpos[s.site_tool].tolist()
-        cmd = loop._xio[_K.XIO_T_CMD:_K.XIO_T_CMD + 16].tolist()  # T_cmd row-major
+        cmd = loop.pose_command()  # T_cmd row-major
         w = [p[i] - b[i] for i in range(3)]
         err2 = 0.0
         for i in range(3):  # (R^T w)_i - p_cmd_i, in plain floats: a few us, not numpy's 40
@@ -297,7 +268,7 @@ class TeleopEnv(dm_env.Environment):
 
     def _close_log(self, status: str, reason: str = "") -> None:
         if self._log is not None:
-            done = self.loop._block[3] if self.loop is not None else 0
+            done = self.loop.block_ticks_closed if self.loop is not None else 0
             if status != "completed" and done:  # the closed ticks of the unfinished block
                 rows = self.loop.rows[:done]
                 ev = [e for e in self.loop.pop_events() if e[0] <= rows[-1, 0]]

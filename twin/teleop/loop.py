@@ -444,21 +444,64 @@ class TeleopLoop:
         self._block = self._block_inputs(n) + (n, 0)
         self.begin_tick()
         for j in range(n):
-            self._set_commands(**self._ask())
+            self._set_commands(**self.ask())
             op, push, _, k = self._block
             if j < n - 1:
-                K.tick_close_open(k, self._fn, self._addr[0], self._addr[1], self._lp,
-                                  self._ls, self._mjb, self._idx, self._dev, self._ctl,
-                                  self._gsd, self._mgd, op, push, self.watchdog.kernel_state,
-                                  self._noise, self.rows, self._ev, self._faults, self._tk,
-                                  self._xio)
+                self._close_open(k, op, push)
             else:
                 self._close()
             self._closed()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
 
-    def _ask(self) -> dict:
+    def _close_open(self, k: int, op, push) -> None:
+        """Close tick ``k`` of the block and open the next in one kernel call."""
+        K.tick_close_open(k, self._fn, self._addr[0], self._addr[1], self._lp, self._ls,
+                          self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd,
+                          op, push, self.watchdog.kernel_state, self._noise, self.rows,
+                          self._ev, self._faults, self._tk, self._xio)
+
+    def advance(self, commands: Mapping[str, object] | None = None,
+                between: Callable[[int, bool], None] | None = None,
+                split: bool = False) -> np.ndarray:
+        """:meth:`end_tick` with ``commands`` (``{"master": currents, "slave": torques}``,
+        as :meth:`ask` gives them) then :meth:`begin_tick`, returning the closed tick's row
+        (a view of :attr:`rows`).  Within a block of ticks the two are one kernel call
+        (``kernel.tick_close_open``); at a block's end (the next block's operator inputs
+        are computed between them), or if ``split``, two, with ``between(k, block_end)``
+        called between them (``k`` the closed tick's index in :attr:`rows`: a caller
+        logging the block takes it there)."""
+        commands = dict(commands or {})
+        op, push, n, k = self._block
+        if split or k >= n - 1:
+            row = self.end_tick(**commands)
+            if between is not None:
+                between(k, k >= n - 1)
+            self.begin_tick()
+            return row
+        self._set_commands(**commands)
+        self._close_open(k, op, push)
+        self._closed()
+        self.controller_time.append(self.rows[k:k + 1, _TIMING].copy())
+        return self.rows[k]
+
+    @property
+    def block_ticks_closed(self) -> int:
+        """Ticks of the current block already closed (their rows are ``rows[:n]``)."""
+        return self._block[3]
+
+    @property
+    def renderer_torques(self) -> np.ndarray:
+        """The built-in master renderer's motor torques on the open tick (7,: N m), before
+        any controller of the user's own replaces them (a copy)."""
+        return self._tk[K.TK_TAU:K.TK_TAU + 7].copy()
+
+    def pose_command(self) -> list[float]:
+        """The slave's pose command on the open tick, 16 floats of the 4x4 in {0}, row-major
+        (m): what :meth:`slave_observation` gives as ``T_cmd``, as plain floats (cheaper)."""
+        return self._xio[K.XIO_T_CMD:K.XIO_T_CMD + 16].tolist()
+
+    def ask(self) -> dict:
         """The commands of the user's controllers on the open tick (``_FAILED`` for one
         that gave none); a side not asked keeps the built-in command (or hold)."""
         commands = {}
