@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from twin.log.fox import SCHEMAS, FoxgloveTopics, encode_log
+from twin.log.fox import SCHEMAS, FoxgloveTopics, encode_log, published_rows
 from twin.log.ticks import TELEOP_LAYOUT, TickLayout
 
 __all__ = ["LiveServer", "check_host", "check_port", "DEFAULT_HOST", "DEFAULT_PORT",
@@ -155,12 +155,9 @@ class LiveServer:
             self.messages += 1
         if not len(rows) or not self.rate:
             return
-        k = np.floor(rows[:, 0] * self.rate + 1e-6).astype(np.int64)
-        pub = np.flatnonzero(k > np.maximum.accumulate(np.concatenate(([self._last_k],
-                                                                       k[:-1]))))
+        pub, _, self._last_k = published_rows(rows[:, 0], self.rate, self._last_k)
         if not pub.size:
             return
-        self._last_k = int(k[pub[-1]])
         sel = np.ascontiguousarray(rows[pub])
         t_ns = np.rint(sel[:, 0] * 1e9).astype(np.int64).tolist()
         for tn, msgs in zip(t_ns, self._fox.encode(sel, t_ns), strict=True):

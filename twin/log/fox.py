@@ -28,9 +28,22 @@ import numpy as np
 from .ticks import TickLayout, TopicLayout
 
 __all__ = ["FoxgloveTopics", "FrameBatch", "SCHEMAS", "encode_log", "decode_log",
-           "parse_message", "round_view", "timestamp_field"]
+           "parse_message", "published_rows", "round_view", "timestamp_field"]
 
 _D = struct.Struct("<d")
+
+
+def published_rows(t: np.ndarray, rate: float, last_k: int = -1
+                   ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Which rows of times ``t`` (s, non-decreasing) the Foxglove-facing topics publish at
+    ``rate`` (1/s): the first row of each 1/rate interval after interval ``last_k``, the
+    rule of the compiled publisher (``_kernels``: ``floor(t * rate + 1e-6)``; the 1e-6
+    keeps a row stamped a hair under a multiple of the interval in it).  Returns (their
+    indices, their interval indices, the new ``last_k``).  The one rule of the log's
+    writer, its reader and the live server."""
+    k = np.floor(np.asarray(t) * rate + 1e-6).astype(np.int64)
+    pub = np.flatnonzero(k > np.maximum.accumulate(np.concatenate(([last_k], k[:-1]))))
+    return pub, k[pub], int(k[pub[-1]]) if pub.size else last_k
 
 # ------------------------------------------------------------------ protobuf wire format
 

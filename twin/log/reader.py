@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .codec import BlockDecoder, CodecError
-from .fox import decode_log
+from .fox import decode_log, published_rows
 from .mcapfile import scan
 from .schemas import (
     EVENTS_TOPIC,
@@ -279,9 +279,8 @@ class Run:
         rate = float(self.channel_metadata.get(TICKS_TOPIC, {}).get("foxglove_rate", "0"))
         if not rate or not len(t):
             return np.zeros(0, dtype=np.intp)
-        k = np.floor(t * rate + 1e-6).astype(np.int64)
-        pub = np.flatnonzero(k > np.concatenate(([-1], k[:-1])))
-        return pub[k[pub] % every == 0] if every > 1 else pub
+        pub, k, _ = published_rows(t, rate)
+        return pub[k % every == 0] if every > 1 else pub
 
     def tf_series(self, parent: str, child: str) -> dict[str, np.ndarray]:
         """``{"t": (N,), "translation": (N, 3), "rotation": (N, 4) x, y, z, w}`` of the

@@ -39,6 +39,7 @@ import numpy as np
 
 from . import codec
 from .fox import SCHEMAS, FoxgloveTopics, encode_log
+from .fox import published_rows as fox_published
 from .mcapfile import McapWriter
 from .schemas import (
     EVENTS_TOPIC,
@@ -676,16 +677,11 @@ class _ChunkBuilder:
     def _derived_messages(self, rows) -> list[tuple[int, int, bytes]]:
         """The derived producers' messages for the rows the kernel publishes (the same rule:
         the first row of each 1/rate interval), every ``derived_every``-th of them."""
-        k = np.floor(rows[:, 0] * self._rate + 1e-6).astype(np.int64)
-        pub = np.flatnonzero(k > np.maximum.accumulate(np.concatenate(([self._last_pub],
-                                                                       k[:-1]))))
+        pub, k, self._last_pub = fox_published(rows[:, 0], self._rate, self._last_pub)
+        if self._every > 1:
+            pub = pub[k % self._every == 0]
         if not pub.size:
             return []
-        self._last_pub = int(k[pub[-1]])
-        if self._every > 1:
-            pub = pub[k[pub] % self._every == 0]
-            if not pub.size:
-                return []
         sel = rows[pub]
         t_ns = np.rint(sel[:, 0] * 1e9).astype(np.int64).tolist()
         out = []
