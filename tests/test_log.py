@@ -810,3 +810,23 @@ def test_foxglove_copies_are_the_values_at_float32_precision():
     assert np.array_equal(r[normal], x[normal].astype(np.float32).astype(np.float64))
     assert r[-1] == x[-1]  # rounding would carry to inf: kept
 
+
+
+@pytest.mark.parametrize("rate", [37.0, 100.0, 333.0])
+def test_the_published_rows_rule_is_the_compiled_publisher_s(rate, tmp_path):
+    """twin.log.fox.published_rows (the writer's derived messages, Run.published, the live
+    server) picks exactly the rows the compiled publisher stamped on the pose topics, at
+    rates that do not divide the 1 kHz ticks, and continues across blocks from last_k."""
+    from twin.log.fox import published_rows
+
+    rows = golden_rows("free-motion-none")[:700]
+    write(tmp_path / "a.mcap", rows, foxglove_rate=rate)
+    run = read_run(tmp_path / "a.mcap")
+    stamps = [t for t, _ in run.raw("/slave/pose")]
+    assert [round(float(t) * 1e9) for t in rows[run.published(), 0]] == stamps
+    assert len(stamps) == pytest.approx(0.7 * rate, abs=1)
+    pub, last = [], -1  # the same, block by block
+    for s in range(0, len(rows), 50):
+        p, _, last = published_rows(rows[s:s + 50, 0], rate, last)
+        pub += (p + s).tolist()
+    assert pub == run.published().tolist()
