@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,9 @@ from twin import scenarios
 from twin.report import build_report
 from twin.report.cli import add_parser, run
 from twin.teleop.run import run_scenario
+
+sys.path.insert(0, str(Path(__file__).parent / "golden"))
+from record import golden_meta, write_golden_log  # noqa: E402
 
 FF = ["ramp=0.1", "hold=0.15", "rest=0.05"]  # three pushes end at 1 + 3 * 0.4 = 2.2 s
 
@@ -341,12 +345,8 @@ def test_cli_out_is_required(free_log, capsys):
 
 # ---------------------------------------------------------------------- log format 2 input
 
-#: The golden logs' scenarios and overrides (tests/golden/record.py).
-GOLDEN_CASES = {
-    "free-motion-none": ("free-motion", ["duration=2.0"]),
-    "force-feedback": ("force-feedback", ["duration=2.0", "ramp=0.3", "hold=0.2", "rest=0.1"]),
-    "contact": ("contact", ["duration=2.0", "approach=0.8", "hold=0.3"]),
-}
+#: The golden cases the report is checked on (tests/golden/record.py's CASES).
+GOLDEN_CASES = ["free-motion-none", "force-feedback", "contact"]
 
 
 class _ArrayRun:
@@ -367,26 +367,17 @@ class _ArrayRun:
         return [tuple(e) for e in json.loads(str(self._a["events"]))]
 
 
-@pytest.mark.parametrize("case", list(GOLDEN_CASES))
+@pytest.mark.parametrize("case", GOLDEN_CASES)
 def test_metrics_of_a_format_2_log_are_those_of_the_rows_it_holds(case, tmp_path):
     """The report reads the tick blocks through read_run: the metrics of a log written from a
     golden's rows are exactly the metrics computed from the golden's arrays themselves."""
     import numpy as np
 
-    from twin.log import RunLogger
-    from twin.log.golden import load_golden, rows_from_arrays
+    from twin.log.golden import load_golden
     from twin.report import metrics
 
-    name, sets = GOLDEN_CASES[case]
-    arrays = load_golden(case)
-    meta = {"scenario": name, "seed": 0, "parameters": scenarios.parameters(name, sets)}
-    rows = rows_from_arrays(arrays)
-    events = [tuple(e) for e in json.loads(str(arrays["events"]))]
-    path = tmp_path / f"{case}.mcap"
-    with RunLogger(path, meta) as log:
-        for s in range(0, len(rows), 50):
-            b = rows[s:s + 50]
-            log.write_block(b, [e for e in events if b[0, 0] <= e[0] <= b[-1, 0]])
+    path = write_golden_log(case, tmp_path / f"{case}.mcap")
+    arrays, meta = load_golden(case), golden_meta(case)
     got = build_report(path, tmp_path / "report")
     assert got.pop("source") == str(path)
     want, _ = metrics.compute(_ArrayRun(arrays, meta))

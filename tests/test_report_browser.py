@@ -16,23 +16,20 @@ import json
 import re
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from twin import scenarios
 from twin.report import build_report
+
+sys.path.insert(0, str(Path(__file__).parent / "golden"))
+from record import CASES, write_golden_log  # noqa: E402
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser")
                  if shutil.which(n)), None)
 pytestmark = pytest.mark.skipif(
     CHROMIUM is None, reason="no chromium on PATH (Debian: apt-get install -y chromium)")
-
-#: The golden logs' scenarios and overrides (tests/golden/record.py).
-GOLDEN = {"free-motion-none": ("free-motion", ["duration=2.0"]),
-          "free-motion-sigmoid": ("free-motion", ["duration=2.0", "smoothing=sigmoid"]),
-          "force-feedback": ("force-feedback", ["duration=2.0", "ramp=0.3", "hold=0.2",
-                                                "rest=0.1"]),
-          "contact": ("contact", ["duration=2.0", "approach=0.8", "hold=0.3"])}
 
 PROBE = """<script>
 window.__errors = [];
@@ -67,20 +64,7 @@ window.addEventListener('load', () => setTimeout(() => {
 
 
 def _golden_log(case, tmp_path):
-    from twin.log import RunLogger
-    from twin.log.golden import load_golden, rows_from_arrays
-
-    name, sets = GOLDEN[case]
-    arrays = load_golden(case)
-    meta = {"scenario": name, "seed": 0, "parameters": scenarios.parameters(name, sets)}
-    rows = rows_from_arrays(arrays)
-    events = [tuple(e) for e in json.loads(str(arrays["events"]))]
-    path = tmp_path / f"{case}.mcap"
-    with RunLogger(path, meta) as log:
-        for s in range(0, len(rows), 100):
-            b = rows[s:s + 100]
-            log.write_block(b, [e for e in events if b[0, 0] <= e[0] <= b[-1, 0]])
-    return path
+    return write_golden_log(case, tmp_path / f"{case}.mcap", block=100)
 
 
 def _open(page, tmp_path) -> dict:
@@ -108,7 +92,7 @@ def test_report_page_renders_in_chromium(cases, tmp_path):
     assert got["resources"] == []  # nothing fetched: the page is self-contained
     plots = got["plots"]
     want = {"free-motion": 6 + 2, "force-feedback": 1 + 2 + 2, "contact": 2 + 2}
-    scenario = GOLDEN[cases[0]][0]
+    scenario = CASES[cases[0]][0]
     assert len(plots) >= want[scenario]  # figures of the scenario + wrench and closure
     for p in plots:
         assert p["data"] > 0 and p["svg"] > 0, p["id"]

@@ -98,6 +98,30 @@ def rows_arrays(name: str) -> dict[str, np.ndarray]:
     return arrays
 
 
+def golden_meta(name: str) -> dict:
+    """The scenario record of a golden case's log (the parameters its overrides give)."""
+    from twin import scenarios
+
+    scenario, sets = CASES[name]
+    return {"scenario": scenario, "seed": 0, "parameters": scenarios.parameters(scenario, sets)}
+
+
+def write_golden_log(name: str, path: Path, block: int = 50) -> Path:
+    """A run log (format 2) of a golden case's rows and events, in blocks of ``block`` rows:
+    what tests of the report read without running the loop."""
+    from twin.log import RunLogger
+    from twin.log.golden import load_golden, rows_from_arrays
+
+    arrays = load_golden(name)
+    rows = rows_from_arrays(arrays)
+    events = [tuple(e) for e in json.loads(str(arrays["events"]))]
+    with RunLogger(path, golden_meta(name)) as log:
+        for s in range(0, len(rows), block):
+            b = rows[s:s + block]
+            log.write_block(b, [e for e in events if b[0, 0] <= e[0] <= b[-1, 0]])
+    return path
+
+
 def main(names: list[str]) -> None:
     for name in names or list(CASES):
         arrays = rows_arrays(name)
