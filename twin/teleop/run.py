@@ -62,9 +62,10 @@ class RowsSink:
 
 #: The log's body frames (/tf) and force arrows (/forces) are made of every third published
 #: row: 33 Hz at the default 100 Hz, the 3D view's motion at a video's frame rate (the
-#: stylus and tool frames, the poses and the plots keep every published row).  On every
-#: row they cost the writer thread about 27 us of Python a tick and the log 0.03 MB per
-#: simulated second (docs/logging.md, Cost).
+#: stylus and tool frames, the poses and the plots keep every published row).  Made of every
+#: row they cost the writer thread about 0.9 ms of Python a 50-tick block (18 us a tick),
+#: and the 30 s free-motion log took 0.354 MB per simulated second instead of 0.324
+#: (docs/logging.md, Cost).
 DERIVED_EVERY = 3
 
 
