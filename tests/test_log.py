@@ -102,7 +102,7 @@ def py(code: str, cwd: Path) -> subprocess.CompletedProcess:
 
 def test_layout_round_trips_through_its_json():
     assert TickLayout.from_json(L.to_json()) == L
-    assert L.width == 110 and L.column("/master/joint_state", "position") == 1
+    assert L.width == 143 and L.column("/master/joint_state", "position") == 1
     with pytest.raises(ValueError, match="malformed"):
         TickLayout.from_dict({"topics": [{"topic": "/a"}]})
 

@@ -34,7 +34,7 @@ _PACKAGE = Path(__file__).resolve().parent
 # Sources that no kernel compiles in (no ``njit`` code, no constant a kernel reads): editing
 # them keeps the cache.  Everything else counts, including modules whose constants a kernel
 # freezes at compile time (``twin.log.ticks``'s layout, the kinematics' parameters).
-_NOT_COMPILED_DIRS = ("design", "env", "live", "render", "report", "sweep")
+_NOT_COMPILED_DIRS = ("design", "env", "live", "render", "report", "study", "sweep")
 _NOT_COMPILED_FILES = ("cli.py", "check.py", "_outputs.py")
 _COMPILED_IN_PARTLY = {"log": ("_kernels.py", "ticks.py"), "scenarios": ("scripts.py",)}
 

@@ -122,7 +122,7 @@ def _pose(topic, frame, description):
                        description=description)
 
 
-#: The teleoperation loop's row (twin.teleop): 110 columns.
+#: The teleoperation loop's row (twin.teleop): 143 columns.
 TELEOP_LAYOUT = TickLayout((
     TopicLayout("/master/joint_state", "joint_state",
                 (("position", 7), ("velocity", 7), ("effort", 7)), names=MASTER_JOINTS,
@@ -149,4 +149,20 @@ TELEOP_LAYOUT = TickLayout((
     _pose("/master/stylus", "master_base", "simulated stylus pose T_B_6 (for /tf)"),
     TopicLayout("/loop/timing", "scalar", (("controller_s", 1),),
                 description="wall time of the controller step of the tick (s)"),
+    # The two ports of the network between the sides (twin.network, docs/network.md), in the
+    # slave's units and base frame {0}: twists [v; w] (m/s, rad/s), wrenches [f; m] about
+    # the tool point (N, N m).  Power into the network is master_wrench . master_twist at
+    # the master port and -slave_wrench . slave_twist at the slave port.
+    TopicLayout("/network", "scalar",
+                (("master_twist", 6), ("master_wrench", 6), ("slave_twist", 6),
+                 ("slave_wrench", 6), ("energy", 3), ("dissipated", 2), ("age", 2),
+                 ("arrived", 2)),
+                description="network ports in {0}: master twist (the mapped stylus rate) "
+                            "and the wrench the operator puts in (-displayed / scale); "
+                            "slave twist (the pose command's rate) and the wrench it puts "
+                            "on the environment (-F/T at the tool point); energy [observer "
+                            "E = int(P_master - P_slave), int P_master, int P_slave] (J); "
+                            "dissipated by the passivity controllers [master, slave] (J); "
+                            "age of the packet in use [at master, at slave] (s, NaN: none); "
+                            "arrived [at master, at slave] (1: a new packet this tick)"),
 ))
