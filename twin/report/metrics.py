@@ -392,6 +392,11 @@ def compute(run) -> tuple[dict, dict]:
         m["force_feedback"] = force_feedback(run, params, tare)
     if m["scenario"] == "contact":
         m["contact"] = contact(run, params, tare)
+    from . import network  # the section of a run through the channel (issue 11)
+
+    net = network.compute(run, params, m["scenario"])
+    if net is not None:
+        m["network"], arrays["network"] = net
     m["thresholds"] = {"jump_m": JUMP_THRESHOLD, "branch_rad": BRANCH_THRESHOLD,
                        "lag_search_s": LAG_MAX, "pattern_tol": PATTERN_TOL}
     return m, arrays

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from html import escape
 
-from . import figures, figures_force, html, tables
+from . import figures, figures_force, html, network_page, tables
 from .metrics import _ft, _series
 
 
@@ -115,11 +115,13 @@ def sections(runs, ms, arrays, labels):
         out.append(("Tracking: slave /slave/pose against the master mapped into the slave "
                     "base (/slave/pose_cmd)" + ("; thesis §6.1, Figures 6.2-6.13" if fm else ""),
                     items))
-    for run, m, label in zip(runs, ms, labels, strict=True):
+    for run, m, a, label in zip(runs, ms, arrays, labels, strict=True):
         if m.get("force_feedback"):
             out.append(_force_feedback(run, m, label))
         if m.get("contact"):
             out.append(_contact(run, m, label))
+        if m.get("network"):
+            out.append(network_page.section(m["network"], a["network"], label))
     for run, m, label in zip(runs, ms, labels, strict=True):
         out.append(_overview(run, m, label))
     return out
