@@ -228,7 +228,7 @@ def test_master_mapping_is_the_teleop_map():
     for _ in range(5):
         T_B = tm.T_master_home.copy()
         T_B[:3, 3] += rng.normal(scale=0.05, size=3)
-        got = net.master_in_slave_base(T_B[:3, 3][None], SCALE)[0]
+        got = net.mapped_master_position(T_B[:3, 3][None], SCALE)[0]
         assert got == pytest.approx(tm.master_to_slave(T_B)[:3, 3], abs=1e-12)
 
 
