@@ -119,6 +119,9 @@ def _parser():
     from .sweep.cli import add_parser as add_sweep
 
     add_sweep(sub)
+    from .study.delay import add_parser as add_study
+
+    add_study(sub)
     add_report(sub)
     add_render(sub)
     r = sub.add_parser("run", help="run a scenario headless and log it to MCAP")
@@ -414,6 +417,10 @@ def _dispatch(argv) -> int:
         from .sweep.cli import run as sweep_run
 
         return sweep_run(args)
+    if args.command == "study":
+        from .study.delay import run as study_run
+
+        return study_run(args)
     if args.command == "log":
         from .log.cli import run as log_run
 

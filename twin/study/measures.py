@@ -10,7 +10,7 @@ mapped master position.
 
 ``network_measures(rows, layout, params)`` computes the dict the run summary carries under
 ``network``; ``NetworkMeter`` gives the same dict from the rows fed block by block during a
-run (it keeps 17 floats a tick: 136 B, 82 MB for a 600 s run at 1 kHz).
+run (it keeps 14 floats a tick: 112 B, 67 MB for a 600 s run at 1 kHz).
 
 The thresholds (each an estimate, with its reason):
 
@@ -21,19 +21,22 @@ The thresholds (each an estimate, with its reason):
   1 mJ is also 6 % of the energy the contact scenario stores in a press (0.5 * 40 N *
   0.8 mm = 16 mJ), so an architecture that generates a press's worth of energy is caught.
 - Stability, over ``WINDOW_S`` = 1 s (the last second of the run, or of the contact's hold
-  when the run has one: after it the tool leaves the table and a contact limit cycle stops):
-  residual of the slave force and the master's translational velocity after a 0.2 s moving
-  average (``DETREND_S``: the scripted motions change over seconds, the loop's
-  oscillations are above 1 Hz; the direct loop's delay-margin crossover is near 8 Hz,
-  twin/study/stability.py).  Stable when every logged value is finite, the force residual
-  RMS < ``FORCE_OSC_BOUND_N`` = 1 N (20x the F/T noise std, 2.5 % of the 40 N press), the
-  master velocity residual RMS < ``SPEED_OSC_BOUND_M_S`` = 0.01 m/s (a 0.3 mm oscillation
-  at 8 Hz; 10 % of the scripted 0.1 m/s peak speed), the position error stays below
-  ``POSITION_ERROR_BOUND_M`` = 0.1 m (over twice the scripted 40 mm amplitudes: the slave
-  no longer follows) and neither the position error RMS nor the force residual RMS grew
-  more than ``GROWTH_BOUND`` = 2x from the window before to the last one while above its
-  floor (``GROWTH_FLOOR_M`` 5 mm, ``GROWTH_FLOOR_N`` 0.2 N = 4x the F/T noise std: a
-  growth between two noise levels is no instability).
+  when the run has one: after it the tool leaves the table and a contact limit cycle stops;
+  a short run's windows start after the tare): the residual of the slave force and of the
+  mapped master position about their local quadratic trend over ``DETREND_S`` = 0.2 s (a
+  Savitzky-Golay smoother: the scripted motions change over seconds, the direct loop's
+  crossover is 4.5-7 Hz, twin/study/stability.py).  The master's position, not its
+  twist: the twist is the encoder-quantised rate, 0.06-0.08 m/s RMS of noise while the
+  stylus moves (measured on the zero-delay contact run).  Stable when every logged value is
+  finite, the force residual RMS < ``FORCE_OSC_BOUND_N`` = 1 N (2.5 % of the 40 N press;
+  measured 0.24-0.48 N on stable zero-delay runs: the F/T noise, resolution and the tool's
+  inertial forces), the master position residual RMS < ``POSITION_OSC_BOUND_M`` = 0.2 mm
+  (measured 0.014-0.042 mm on those runs; a 0.3 mm oscillation has 0.2 mm RMS), the
+  position error stays below ``POSITION_ERROR_BOUND_M`` = 0.1 m (over twice the scripted
+  40 mm amplitudes: the slave no longer follows) and neither the position error RMS nor the
+  force residual RMS grew more than ``GROWTH_BOUND`` = 2x from the window before to the
+  last one while above its floor (``GROWTH_FLOOR_M`` 5 mm, ``GROWTH_FLOOR_N`` 0.2 N = 4x the
+  F/T noise std: a growth between two noise levels is no instability).
 - Transparency (contact only): the loading samples are those before the force's peak with
   the force between ``CONTACT_FORCE_N`` = 2 N (40x the F/T noise std) and 90 % of the peak
   (the hold's plateau, where neither force nor penetration moves, is left out); stiffness =
@@ -53,7 +56,7 @@ PASSIVE_TOL_J = 1e-3
 WINDOW_S = 1.0
 DETREND_S = 0.2
 FORCE_OSC_BOUND_N = 1.0
-SPEED_OSC_BOUND_M_S = 0.01
+POSITION_OSC_BOUND_M = 2e-4
 POSITION_ERROR_BOUND_M = 0.1
 GROWTH_BOUND = 2.0
 GROWTH_FLOOR_M = 5e-3
@@ -65,12 +68,13 @@ LAG_MAX_S, LAG_COARSE_S, LAG_SAMPLES = 1.0, 0.01, 4000
 
 #: The channel and architecture settings copied from the run's parameters (docs/network.md).
 SETTINGS = ("architecture", "delay_ms", "jitter_ms", "loss", "burst", "send_period_ms",
-            "wave_b", "wave_b_rot", "wave_filter_hz", "drift_gain", "velocity_filter_hz")
+            "wave_b", "wave_b_rot", "wave_filter_hz", "drift_gain", "velocity_filter_hz",
+            "tdpa_deadband")
 
 # The compact columns kept per tick, in this order: t, master position in {B} (3), slave
-# tool position in {0} (3), master twist v (3), master_wrench f (3), slave_wrench f (3), E.
+# tool position in {0} (3), master_wrench f (3), slave_wrench f (3), E.
 _FIELDS = (("t", None, 0, 1), ("pm", "/master/pose", "pose.position", 3),
-           ("ps", "/slave/pose", "pose.position", 3), ("vm", "/network", "master_twist", 3),
+           ("ps", "/slave/pose", "pose.position", 3),
            ("fm", "/network", "master_wrench", 3), ("fs", "/network", "slave_wrench", 3),
            ("E", "/network", "energy", 1))
 
@@ -119,14 +123,14 @@ def _norm_rms(v: np.ndarray) -> float:
         float("nan")
 
 
-def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
-    """Centred moving average of the columns of ``x`` (3, n) over ``w`` samples (shorter
-    at the ends), through a cumulative sum."""
-    n = x.shape[1]
-    c = np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(x, axis=1)], axis=1)
-    lo = np.clip(np.arange(n) - w // 2, 0, n)
-    hi = np.clip(np.arange(n) + (w - w // 2), 0, n)
-    return (c[:, hi] - c[:, lo]) / (hi - lo)
+def _detrend(x: np.ndarray, w: int) -> np.ndarray:
+    """The residual of the columns of ``x`` (3, n) about their local quadratic trend: a
+    centred least-squares quadratic over ``w`` samples (a Savitzky-Golay smoother),
+    subtracted.  Only the samples a full window from both ends are meaningful."""
+    h = max(1, w // 2)
+    i = np.arange(-h, h + 1, dtype=float)
+    coef = np.linalg.pinv(np.stack([np.ones_like(i), i, i * i], axis=1))[0]
+    return np.stack([xi - np.convolve(xi, coef[::-1], mode="same") for xi in x])
 
 
 def _lag(ps: np.ndarray, pm: np.ndarray, dt: float) -> float | None:
@@ -152,16 +156,16 @@ def _lag(ps: np.ndarray, pm: np.ndarray, dt: float) -> float | None:
     return min(fine, key=cost) * dt
 
 
-def _window(t: np.ndarray, params: dict) -> tuple[slice, slice]:
+def _window(t: np.ndarray, params: dict, start: float) -> tuple[slice, slice]:
     """Sample ranges of the stability window and of the window before it (both
-    ``WINDOW_S`` long, or half the run): the end of the contact's hold when the run
-    reaches it, else the run's end."""
-    end = float(t[-1])
+    ``WINDOW_S`` long, or half of what follows ``start``): the end of the contact's hold
+    when the run reaches it, else the run's end."""
+    end = float(t[-1]) - 0.5 * DETREND_S  # the detrending needs half a window after
     if "approach" in params and "hold" in params:
         hold_end = float(params["approach"]) + float(params["hold"])
         if hold_end - WINDOW_S >= float(params["approach"]) and hold_end <= end:
             end = hold_end
-    w = min(WINDOW_S, 0.5 * (end - float(t[0])))
+    w = max(0.0, min(WINDOW_S, 0.5 * (end - start)))
     i0, i1, i2 = np.searchsorted(t, [end - 2 * w, end - w, end], side="right")
     return slice(i1, i2), slice(i0, i1)
 
@@ -198,7 +202,7 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
     nan = float("nan")
     res = dict(energy_min_J=nan, passive=False, position_rms_m=nan, position_lag_s=None,
                force_error_rms_N=nan, oscillation_amplitude={"force_N": nan,
-                                                             "master_speed_m_s": nan},
+                                                             "master_position_m": nan},
                growth={"position_error": nan, "force_oscillation": nan}, stable=False,
                transparency=None, stiffness_perceived_N_m=None,
                stiffness_environment_N_m=None, passive_tol_J=PASSIVE_TOL_J)
@@ -209,7 +213,7 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
     finite = bool(np.isfinite(cT).all())
     dt = float(np.median(np.diff(t[:1000])))
     pm = _mapped(c["pm"], float(params.get("position_scale", 1.0)))
-    ps, fm, fs, vm = c["ps"], c["fm"], c["fs"], c["vm"]
+    ps, fm, fs = c["ps"], c["fm"], c["fs"]
     res["energy_min_J"] = E_min
     res["passive"] = bool(np.isfinite(E_min) and E_min >= -PASSIVE_TOL_J)
     e = ps - pm
@@ -217,18 +221,20 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
     res["position_lag_s"] = _lag(ps, pm, dt) if finite else None
     # after the tare: slave_wrench is exactly zero until the first tared sample
     tared = (fs != 0.0).any(axis=0)
+    k0 = int(tared.argmax()) if tared.any() else 0
     if tared.any():
-        k0 = int(tared.argmax())
         res["force_error_rms_N"] = _norm_rms(fm[:, k0:] - fs[:, k0:])
-    last, prev = _window(t, params)
+    # a short run's windows start a detrending window after the tare (the step of the
+    # force from zero to the tared reading is no oscillation)
+    last, prev = _window(t, params, float(t[k0]) + DETREND_S)
     # detrend only around the two windows (the moving average reaches w/2 beyond them)
     w = max(1, int(round(DETREND_S / dt)))
     lo, hi = max(0, prev.start - w), min(n, last.stop + w)
-    osc_f = fs[:, lo:hi] - _moving_average(fs[:, lo:hi], w)
-    osc_v = vm[:, lo:hi] - _moving_average(vm[:, lo:hi], w)
+    osc_f = _detrend(fs[:, lo:hi], w)
+    osc_v = _detrend(pm[:, lo:hi], w)
     L_, P_ = slice(last.start - lo, last.stop - lo), slice(prev.start - lo, prev.stop - lo)
     amp_f, amp_v = _norm_rms(osc_f[:, L_]), _norm_rms(osc_v[:, L_])
-    res["oscillation_amplitude"] = {"force_N": amp_f, "master_speed_m_s": amp_v}
+    res["oscillation_amplitude"] = {"force_N": amp_f, "master_position_m": amp_v}
     err_last, err_prev = _norm_rms(e[:, last]), _norm_rms(e[:, prev])
     f_prev = _norm_rms(osc_f[:, P_])
     g_e = err_last / err_prev if err_prev > 0 else (1.0 if err_last == 0 else math.inf)
@@ -239,7 +245,7 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
     e_last = e[:, last]
     e_max = float(np.sqrt(np.max(np.einsum("ij,ij->j", e_last, e_last)))) \
         if e_last.shape[1] else nan
-    res["stable"] = bool(finite and amp_f < FORCE_OSC_BOUND_N and amp_v < SPEED_OSC_BOUND_M_S
+    res["stable"] = bool(finite and amp_f < FORCE_OSC_BOUND_N and amp_v < POSITION_OSC_BOUND_M
                          and e_max < POSITION_ERROR_BOUND_M and not grows)
     if _is_contact(params, scenario) and finite:
         # along +z0 (the table's normal): displayed force = -master_wrench_z against the
@@ -291,7 +297,7 @@ def network_measures(rows: np.ndarray, layout, params: dict,
 class NetworkMeter:
     """``network_measures`` of the rows fed block by block during a run.
 
-    ``update(rows)`` copies the 17 columns the measures need into a buffer of its own (the
+    ``update(rows)`` copies the 14 columns the measures need into a buffer of its own (the
     loop reuses its row buffer), transposed as the measures read them, doubling it when
     full; ``summary()`` returns what ``network_measures`` returns over every row fed.
     """
