@@ -472,8 +472,8 @@ def test_bad_blocks_are_rejected_before_anything_is_written(tmp_path):
         log.write_block(rows[100:150])
         for bad, match in [
             (rows[100:150].astype(np.float32), "float64"),
-            (rows[100:150, :-1], r"\(n >= 1, 110\)"),
-            (rows[:0], r"\(n >= 1, 110\)"),
+            (rows[100:150, :-1], r"\(n >= 1, 143\)"),
+            (rows[:0], r"\(n >= 1, 143\)"),
             (list(rows[150:160]), "float64"),
             (rows[140:160], "before the previous block"),
             (rows[150:160][::-1], "must not decrease"),

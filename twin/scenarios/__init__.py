@@ -36,7 +36,37 @@ class Scenario:
 
 def _common() -> dict[str, Param]:
     return {"duration": Param(float, 0.01, 600.0, doc="simulated time (s)"),
-            "seed": Param(int, 0, 2**31 - 1, doc="seed of every random number")}
+            "seed": Param(int, 0, 2**31 - 1, doc="seed of every random number"), **_network()}
+
+
+def _network() -> dict[str, Param]:
+    """The network between master and slave (twin.network, docs/network.md): keys every
+    scenario has, with defaults (the thesis's loop: direct, every packet at once)."""
+    return {
+        "architecture": Param(str, choices=("direct", "wave", "tdpa"), default="direct",
+                              doc="bilateral architecture"),
+        "delay_ms": Param(float, 0.0, 2000.0, default=0.0,
+                          doc="round-trip delay (ms), half each way"),
+        "jitter_ms": Param(float, 0.0, 500.0, default=0.0,
+                           doc="mean extra delay of a packet (ms, exponential), each way"),
+        "loss": Param(float, 0.0, 0.9, default=0.0, doc="packets lost, each way (fraction)"),
+        "burst": Param(float, 0.0, 1000.0, default=0.0,
+                       doc="mean loss burst (packets, Gilbert-Elliott); 0: independent"),
+        "send_period_ms": Param(float, 1.0, 100.0, default=1.0,
+                                doc="time between packets (ms, whole ticks)"),
+        "wave_b": Param(float, 1.0, 1e5, default=1000.0,
+                        doc="wave impedance, translation (N s/m)"),
+        "wave_b_rot": Param(float, 0.01, 1e3, default=10.0,
+                            doc="wave impedance, rotation (N m s/rad)"),
+        "wave_filter_hz": Param(float, 0.0, 500.0, default=20.0,
+                                doc="low-pass of the received wave (Hz; 0: none)"),
+        "velocity_filter_hz": Param(float, 0.0, 500.0, default=10.0,
+                                    doc="wave: low-pass of the master's velocity (Hz; 0: none)"),
+        "drift_gain": Param(float, 0.0, 100.0, default=1.0,
+                            doc="position drift correction (1/s), wave and tdpa"),
+        "tdpa_deadband": Param(float, 0.0, 50.0, default=1.0,
+                               doc="F/T force below which tdpa's slave port sees none (N)"),
+    }
 
 
 def _build_idle(p: dict[str, ParamValue]) -> Built:
@@ -121,12 +151,31 @@ def _build_contact(p: dict[str, ParamValue]) -> Built:
     return cfg, down_and_press(dev.home_pose, depth, p["approach"], p["hold"]), None
 
 
+def _networked(build: Builder) -> Builder:
+    """``build``, then the network of the parameters into the loop configuration."""
+    def wrapped(p: dict[str, ParamValue]) -> Built:
+        from twin.network import from_params
+
+        cfg, script, push = build(p)
+        cfg.network = from_params(p)
+        try:
+            cfg.network.validate(cfg.control_dt)
+        except ValueError as e:
+            raise ParamError(str(e)) from None
+        if cfg.network.architecture != "direct" and not cfg.master.feedback:
+            raise ParamError(f"architecture: {cfg.network.architecture} renders the force its "
+                             "ports make; it needs feedback=true")
+        return cfg, script, push
+    wrapped.__doc__ = build.__doc__
+    return wrapped
+
+
 SCENARIOS = {
     "idle": Scenario("idle", "the operator lets go of the stylus; the master comes to rest",
                      {**_common(), "release_at": Param(float, 0.0, 600.0),
                       "offset_x": Param(float, -0.08, 0.08), "offset_y": Param(float, -0.05, 0.05),
                       "gravity_comp": Param(bool), "feedback": Param(bool)},
-                     _build_idle),
+                     _networked(_build_idle)),
     "free-motion": Scenario(
         "free-motion", "separate x, y, z, roll, pitch, yaw motions, no force feedback "
         "(Figures 6.2-6.13)",
@@ -139,20 +188,20 @@ SCENARIOS = {
          "position_scale": Param(float, 0.1, 5.0), "feedback": Param(bool),
          "slave_omega": Param(float, 5.0, 400.0,
                               doc="natural frequency of the slave's joint PD (rad/s)")},
-        _build_free_motion),
+        _networked(_build_free_motion)),
     "force-feedback": Scenario(
         "force-feedback", "pushes on the slave's tool along the axes that map onto master x, "
         "y, z, felt at the master (§6.2)",
         {**_common(), "peak_force": Param(float, 0.0, 65.0), "ramp": Param(float, 0.05, 10.0),
          "hold": Param(float, 0.0, 10.0), "rest": Param(float, 0.0, 10.0),
          "force_scale": Param(float, 0.0, 0.1)},
-        _build_force_feedback),
+        _networked(_build_force_feedback)),
     "contact": Scenario(
         "contact", "the operator drives the tool down onto the table and presses",
         {**_common(), "table_height": Param(float, 0.05, 0.37),
          "approach": Param(float, 0.1, 20.0), "press_depth": Param(float, 0.0, 0.005),
          "hold": Param(float, 0.0, 20.0), "force_scale": Param(float, 0.0, 0.1)},
-        _build_contact),
+        _networked(_build_contact)),
 }
 
 

@@ -31,6 +31,8 @@ class Param:
     hi: float | None = None
     choices: tuple[ParamValue, ...] | None = None
     doc: str = ""
+    #: A key with a default may be left out of the scenario's file (the network's keys).
+    default: ParamValue | None = None
 
     def check(self, key: str, value: ParamValue) -> ParamValue:
         if self.type is float and isinstance(value, int) and not isinstance(value, bool):
@@ -101,6 +103,9 @@ def load(name: str, schema: dict[str, Param],
         if key not in schema:
             raise ParamError(f"{path.name}: unknown key {key!r}; valid keys: {sorted(schema)}")
         params[key] = schema[key].check(key, value)
+    for key, p in schema.items():
+        if key not in params and p.default is not None:
+            params[key] = p.default
     missing = sorted(set(schema) - set(params))
     if missing:
         raise ParamError(f"{path.name}: missing keys {missing}")

@@ -49,6 +49,15 @@ from twin.hardware._kernels import (
 )
 from twin.kinematics._crs_kernels import crs_forward
 from twin.log.ticks import TELEOP_LAYOUT as _L
+from twin.network._kernels import NS_AGE, NS_ARR, NS_DISS, NS_E, NS_FM, NS_FS, NS_XM, NS_XS
+from twin.network.sides import (
+    master_port,
+    master_send,
+    master_twist,
+    slave_given,
+    slave_port,
+    slave_sense,
+)
 from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall
 from twin.sim.gravity import master_gravity, slave_gravity
 from twin.sim.operator import operator_apply
@@ -174,7 +183,8 @@ TK_RESIDUAL_BAD = 65  # the master's closure residual exceeded its limit
 TK_RAISED = 66  # the teleoperation controller raised (no commands)
 TK_HELD = 67  # the master reading was rejected: torques off, the slave held
 TK_FT_TARED = 68  # the F/T sample was read under a finished tare (no window open before it)
-TK_SIZE = 69
+TK_NET_HAVE = 69  # the master holds a wrench from the slave to render (twin.network.sides)
+TK_SIZE = 70
 
 # columns of the row
 _C_MJ = _L.column("/master/joint_state", "position")
@@ -189,6 +199,7 @@ _C_FT = _L.column("/slave/wrench", "force")
 _C_VIOL = _L.column("/closure", "violation_max")
 _C_STYLUS = _L.column("/master/stylus", "pose.position")
 _C_TIMING = _L.column("/loop/timing", "controller_s")
+_C_NET = _L.column("/network", "master_twist")
 
 
 
@@ -340,46 +351,58 @@ def wrench_at_master(sgeom, R_6_ft, p_6_ft, R_map, qs, ft, T_s, w0, w_B):
 
 
 @njit
-def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt):
-    """Both controllers on this tick's readings; fills the commands of ``tk`` and the slave
+def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, wd, flt, net):
+    """Both controllers on this tick's readings, each side on what it holds of the other's
+    through the network (twin.network.sides); fills the commands of ``tk`` and the slave
     pose command ``T_cmd`` (``sc[10]``)."""
     enc_p, enc_s, drv_p, kt, rms_p, rms_ms, ft_p, ft_s = dev
     (mgeom, mprm, mlimit, mlast, R_map, T_home, T_ready, R_6_ft, p_6_ft, sgeom, slim, swt,
      sprm, sst, smp, sms, smg, smc) = ctl
     q, T, w_B, tau_g, T_s, T_cmd, Q, qsel, w0, wcmd, tau, tau_s, qs, ft, tau_gs = sc[5:20]
+    T_m, w_disp = sc[34], sc[35]
+    tick = int(ls[LS_TICK])
     if encoder_decode(enc_p, tk[TK_COUNTS:TK_COUNTS + 7], q) < 0:
         q[:] = math.nan  # counts that could not be read: an invalid reading
     for i in range(6):
         qs[i] = tk[TK_QS + i]
         ft[i] = tk[TK_FT + i]
+    # the slave side senses: the wrench at the tool point in {0}
+    sensing = tk[TK_FT_TARED] != 0.0 and _all_finite(ft)
+    if sensing:
+        wrench_at_master(sgeom, R_6_ft, p_6_ft, R_map, qs, ft, T_s, w0, w_B)
+    slave_sense(net, tick, t, sensing, w0)
     raised = _fault(flt, FAULT_CONTROLLER_EXCEPTION, t) >= 0
     tk[TK_RAISED] = 1.0 if raised else 0.0
     tk[TK_RESIDUAL_BAD] = 0.0
     tk[TK_HELD] = 0.0
     if raised:  # the teleoperation step raised: no master command, no new set-point
+        for i in range(4):  # the master's last pose estimate (logged), its mapped pose sent
+            for j in range(4):
+                T[i, j] = mlast[i, j]
+        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m)
+        master_twist(net, T_m)
+        have = master_port(net, tick, t, True, w_disp)
         for i in range(6):
             wcmd[i] = 0.0
         for i in range(7):
             tau[i] = 0.0
-        for i in range(4):  # the log keeps the last pose estimate and its mapped command
-            for j in range(4):
-                T[i, j] = mlast[i, j]
-        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
         tk[TK_HELD] = 1.0
+        valid = False
     else:
-        # the slave wrench at the tool point, rotated into {B}
-        sensing = tk[TK_FT_TARED] != 0.0 and _all_finite(ft)
-        if sensing and mprm[0] != 0.0:  # with feedback off the renderer never reads it
-            wrench_at_master(sgeom, R_6_ft, p_6_ft, R_map, qs, ft, T_s, w0, w_B)
-        # master: pose estimate, counterbalance, rendering
+        # master: pose estimate, the wrench it holds (into {B}), counterbalance, rendering
         residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
         if abs(residual) > lp[LP_RESIDUAL_LIMIT]:  # NaN (no reading) is not a residual
             tk[TK_RESIDUAL_BAD] = 1.0
+        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m)
+        master_twist(net, T_m)
+        have = master_port(net, tick, t, not valid, w_disp)
+        if have:
+            map_wrench(R_map, w_disp, w_B)
         ok_render = False
         if valid:
             if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
                 master_gravity(fn, mgd, mgeom, q, tau_g)
-            ok_render, _ = master_render(mgeom, mprm, q, sensing, w_B, tau_g, mlimit, wcmd, tau)
+            ok_render, _ = master_render(mgeom, mprm, q, have, w_B, tau_g, mlimit, wcmd, tau)
             valid = ok_render
         if not valid:
             for i in range(6):
@@ -388,24 +411,27 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
                 tau[i] = 0.0
             ls[LS_REJECTED] += 1.0
             tk[TK_HELD] = 1.0
-        # slave: a new set-point every command period unless held
-        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_cmd)
-        held = not valid or wd[0] != 0.0
-        if k_cmd and not held:
-            reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
-            if not reachable:
-                ls[LS_UNREACHABLE_TICKS] += 1.0
-                if ls[LS_UNREACHABLE] == 0.0:
-                    _event(ev, ls, t, EV_UNREACHABLE, 0, 0)
-            elif ls[LS_UNREACHABLE] != 0.0:
-                _event(ev, ls, t, EV_REACHABLE, 0, 0)
-            ls[LS_UNREACHABLE] = 0.0 if reachable else 1.0
-            # A one-count step of the master's encoders can exceed a joint's speed limit for a
-            # single 1 ms set-point; report only a limit that lasts, in set-points (not ticks).
-            ls[LS_SPEED_RUN] = ls[LS_SPEED_RUN] + 1.0 if sst[26] != 0.0 else 0.0
-            if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
-                _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
-                ls[LS_SPEED_EVENTS] += 1.0
+    tk[TK_NET_HAVE] = 1.0 if have else 0.0
+    master_send(net, tick, t, not valid, T_m, wcmd, R_map)
+    # slave: its pose command from what it holds; a new set-point every command period
+    held = slave_port(net, tick, t, wd[0] != 0.0, T_cmd)
+    given = k_cmd and not held
+    if given:
+        reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
+        if not reachable:
+            ls[LS_UNREACHABLE_TICKS] += 1.0
+            if ls[LS_UNREACHABLE] == 0.0:
+                _event(ev, ls, t, EV_UNREACHABLE, 0, 0)
+        elif ls[LS_UNREACHABLE] != 0.0:
+            _event(ev, ls, t, EV_REACHABLE, 0, 0)
+        ls[LS_UNREACHABLE] = 0.0 if reachable else 1.0
+        # A one-count step of the master's encoders can exceed a joint's speed limit for a
+        # single 1 ms set-point; report only a limit that lasts, in set-points (not ticks).
+        ls[LS_SPEED_RUN] = ls[LS_SPEED_RUN] + 1.0 if sst[26] != 0.0 else 0.0
+        if ls[LS_SPEED_RUN] == lp[LP_SPEED_EVENT]:
+            _event(ev, ls, t, EV_SPEED_LIMITED, lp[LP_SPEED_EVENT], 0)
+            ls[LS_SPEED_EVENTS] += 1.0
+    slave_given(net, given)
     if sprm[27] != 0.0:  # the slave's gravity feed-forward is on (slave.py param layout)
         slave_gravity(fn, gsd, qs, tau_gs)
     slave_torques(sprm, sst, smp, sms, smg, smc, qs, t, tau_gs, tau_s)
@@ -651,7 +677,7 @@ def closure_violation(mjb, eq_ids, eq_body):
 
 
 @njit
-def record(fn, lp, ls, mjb, idx, ctl, tk, sc, row):
+def record(fn, lp, ls, mjb, idx, ctl, tk, sc, row, net):
     """The tick's row: every logged value, all of time ``t``."""
     qpos, qvel, ctrl, xfrc, site_xpos, site_xmat, xipos, sensordata, body_mass, body_inertia, \
         warn, xpos, xmat, eq_data = mjb
@@ -693,6 +719,18 @@ def record(fn, lp, ls, mjb, idx, ctl, tk, sc, row):
     _in_frame(site_xpos, site_xmat, ints[2], ints[3], R, p)  # master base, stylus
     _pose_to_row(fn, row, _C_STYLUS, R, p, s9, quat)
     row[_C_TIMING] = tk[TK_CTRL_S]
+    ns, c = net[1], _C_NET  # the layout's /network fields, in order
+    for i in range(6):
+        row[c + i] = ns[NS_XM + i]
+        row[c + 6 + i] = ns[NS_FM + i]
+        row[c + 12 + i] = ns[NS_XS + i]
+        row[c + 18 + i] = ns[NS_FS + i]
+    for i in range(3):
+        row[c + 24 + i] = ns[NS_E + i]
+    for i in range(2):
+        row[c + 27 + i] = ns[NS_DISS + i]
+        row[c + 29 + i] = ns[NS_AGE + i]
+        row[c + 31 + i] = ns[NS_ARR + i]
 
 
 @njit
@@ -720,12 +758,12 @@ def scratch():
             f6.copy(), f6.copy(), np.zeros(2, np.int64), f7.copy(), f7.copy(),
             np.zeros(7, np.int64), np.zeros(7, np.int64), f7.copy(), np.zeros(7, np.bool_),
             f7.copy(), np.zeros(7, np.bool_), np.zeros((3, 3)), f3, np.zeros(9), f4,
-            np.zeros((4, 4)))
+            np.zeros((4, 4)), np.zeros((4, 4)), f6.copy())
 
 
 @njit(nogil=True)  # the log's writer thread runs its Python parts meanwhile
 def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-              noise, rows, ev, flt):
+              noise, rows, ev, flt, net):
     """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
     ``ev`` (``ls[LS_EVENTS]`` of them).  Returns the number of ticks run."""
     sc = scratch()
@@ -741,11 +779,11 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
         t0 = _clock(fn, sc[20])  # the controller's time: sense + control + guard + drives
         sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
         control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
-                wd, flt)
+                wd, flt, net)
         guard(t, lp, ls, wd, tk, ev, flt)
         actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, t0,
                 flt)
-        record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+        record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k], net)
         ccall(fn[F_STEP2], (m_addr, d_addr))
         t = t + lp[LP_DT]  # what mj_step2 does to d.time
         _mujoco_warnings(t, ls, warn, ev)
@@ -767,7 +805,7 @@ XIO_SIZE = 39
 
 @njit
 def tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
-              tk, xio):
+              tk, xio, net):
     """``mj_step1``, sense and the built-in control of the next tick; ``tk`` and ``xio``
     then hold what a controller of either side sees (docs/teleop.md, Your controller) and
     the built-in commands, which :func:`tick_close` applies unless Python replaced them.
@@ -780,27 +818,21 @@ def tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, nois
     t0 = _clock(fn, sc[20])
     sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
     control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
-            tick % int(lp[LP_COMMAND_EVERY]) == 0, wd, flt)
+            tick % int(lp[LP_COMMAND_EVERY]) == 0, wd, flt, net)
     T, T_cmd = sc[6], sc[10]
     for i in range(4):
         for j in range(4):
             xio[XIO_T + 4 * i + j] = T[i, j]
             xio[XIO_T_CMD + 4 * i + j] = T_cmd[i, j]
-    ft = sc[18]
+    w_B = sc[7]  # the wrench the master holds, as control() gives the renderer
     for i in range(6):
-        ft[i] = tk[TK_FT + i]
-        xio[XIO_WRENCH + i] = 0.0
-    if tk[TK_FT_TARED] != 0.0 and _all_finite(ft):  # as control() gives the renderer
-        w_B = sc[7]
-        wrench_at_master(ctl[9], ctl[7], ctl[8], ctl[4], sc[17], ft, sc[9], sc[13], w_B)
-        for i in range(6):
-            xio[XIO_WRENCH + i] = w_B[i]
+        xio[XIO_WRENCH + i] = w_B[i] if tk[TK_NET_HAVE] != 0.0 else 0.0
     xio[XIO_T0] = t0
 
 
 @njit
 def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
-               tk, xio):
+               tk, xio, net):
     """Guard, actuate, record (row ``k`` of ``rows``, tick ``k`` of the block's ``op`` and
     ``push``) and ``mj_step2`` of the tick :func:`tick_open` began."""
     sc = scratch()
@@ -813,7 +845,7 @@ def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, 
     guard(t, lp, ls, wd, tk, ev, flt)
     actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev,
             xio[XIO_T0], flt)
-    record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+    record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k], net)
     ccall(fn[F_STEP2], (m_addr, d_addr))
     t = t + lp[LP_DT]
     _mujoco_warnings(t, ls, mjb[10], ev)
@@ -823,10 +855,10 @@ def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, 
 
 @njit
 def tick_close_open(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-                    noise, rows, ev, flt, tk, xio):
+                    noise, rows, ev, flt, tk, xio, net):
     """:func:`tick_close` of this tick and :func:`tick_open` of the next in one call (one
     dispatch from Python instead of two, within a block)."""
     tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
-               tk, xio)
+               tk, xio, net)
     tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
-              tk, xio)
+              tk, xio, net)

@@ -51,6 +51,7 @@ from twin.hardware import (
 )
 from twin.hardware.ft_sensor import TARE_SAMPLES
 from twin.log.ticks import TELEOP_LAYOUT
+from twin.network import NetworkConfig
 from twin.scenarios.faults import FAULT_KINDS as _TAKES_CHANNEL
 from twin.sim._mjc import MJ
 from twin.sim.gravity import MasterGravity, SlaveGravity
@@ -128,6 +129,9 @@ class LoopConfig:
     #: Wall-clock budget of one controller tick (s); exceeding it counts as a missed tick
     #: (the watchdog trips).  None: no deadline (headless runs are not real time).
     deadline: float | None = None
+    #: The network between the sides (twin.network): the thesis's direct coupling over a
+    #: channel that delivers every packet at once unless told otherwise.
+    network: NetworkConfig = field(default_factory=NetworkConfig)
 
 
 def _script_block(script, ts):
@@ -288,6 +292,17 @@ class TeleopLoop:
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
+        net = cfg.network
+        if net.architecture != "direct" and not cfg.master.feedback:
+            raise ValueError(f"architecture: {net.architecture} renders the force its ports "
+                             "make; it needs the master's feedback on (feedback=true)")
+        # the channel's own random stream: the F/T noise's draws stay those of a run without
+        rng = np.random.default_rng([cfg.seed, 0x6E6574])
+        fb = cfg.master.feedback
+        self._net = net.kernel_args(round(cfg.duration / cfg.control_dt) + BLOCK_TICKS,
+                                    cfg.control_dt, rng, cfg.master.force_scale if fb else 0.0,
+                                    cfg.master.moment_scale if fb else 0.0,
+                                    self.map.T_slave_ready)
 
     #: Faults :meth:`inject` knows, by name (the old names are kept as aliases).
     FAULTS = {**{k: v[0] for k, v in FAULT_KINDS.items()}, "ft_nan": K.FAULT_FT_NAN,
@@ -418,7 +433,8 @@ class TeleopLoop:
         op, push = self._block_inputs(n)
         K.run_block(n, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
                     self._idx, self._dev, self._ctl, self._gsd, self._mgd, op, push,
-                    self.watchdog.kernel_state, self._noise, self.rows, self._ev, self._faults)
+                    self.watchdog.kernel_state, self._noise, self.rows, self._ev, self._faults,
+                    self._net)
         self._events_to_text()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
@@ -432,6 +448,9 @@ class TeleopLoop:
             raise ValueError(f"controllers: unknown side {unknown[0]!r}; choose master or "
                              "slave")
         self._users = {side: make(side, c) for side, c in given.items() if c is not None}
+        if self._users and self.cfg.network.architecture != "direct":
+            raise ValueError(f"controllers: a controller of your own runs with the direct "
+                             f"architecture only, not {self.cfg.network.architecture}")
         self._tk = np.zeros(K.TK_SIZE)
         self._xio = np.zeros(K.XIO_SIZE)
         self._block = (None, None, 0, 0)  # op, push, ticks, ticks done
@@ -459,7 +478,7 @@ class TeleopLoop:
         K.tick_close_open(k, self._fn, self._addr[0], self._addr[1], self._lp, self._ls,
                           self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd,
                           op, push, self.watchdog.kernel_state, self._noise, self.rows,
-                          self._ev, self._faults, self._tk, self._xio)
+                          self._ev, self._faults, self._tk, self._xio, self._net)
 
     def advance(self, commands: Mapping[str, object] | None = None,
                 between: Callable[[int, bool], None] | None = None,
@@ -546,7 +565,7 @@ class TeleopLoop:
         K.tick_open(self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
                     self._idx, self._dev, self._ctl, self._gsd, self._mgd,
                     self.watchdog.kernel_state, self._noise, self._ev, self._faults, self._tk,
-                    self._xio)
+                    self._xio, self._net)
 
     def master_observation(self) -> tuple[float, np.ndarray, np.ndarray]:
         """(t (s), counts (7,), wrench at the master in {B} (6,: N, N m)) of this tick."""
@@ -599,7 +618,7 @@ class TeleopLoop:
         op, push, _, k = self._block
         K.tick_close(k, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
                      self._idx, self._dev, self._ctl, op, push, self.watchdog.kernel_state,
-                     self.rows, self._ev, self._faults, self._tk, self._xio)
+                     self.rows, self._ev, self._faults, self._tk, self._xio, self._net)
 
     def _closed(self) -> None:
         """After a tick's close: the next tick of the block, the events as text."""

@@ -1,0 +1,135 @@
+"""A run's network: the channel in each direction and the bilateral architecture, with its
+gains; :meth:`NetworkConfig.kernel_args` turns them into the compiled tick's arrays."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _kernels as N
+from .channel import Link, schedule
+
+
+#: Gains of the architectures, with their defaults and why (docs/network.md, Gains).
+#:
+#: * ``wave_b`` (N s/m): the wave impedance of translation, an ESTIMATE chosen for the
+#:   contact it must render: a wave channel of one-way delay T feels, at low frequency,
+#:   like a spring b / T in series with the environment (Niemeyer and Slotine 2004), so
+#:   1000 N s/m gives 20 kN/m at 100 ms round trip against the ~50 kN/m of the slave's
+#:   stiff PD on the table (contact.toml); the price is an inertia b T (50 kg at the slave,
+#:   1.15 kg at the master through the contact scenario's force scale 0.023) in free motion.
+#: * ``wave_b_rot`` (N m s/rad): ``wave_b`` times the characteristic length squared.
+#: * ``wave_filter_hz``: the received wave's first-order low-pass, an ESTIMATE: 20 Hz, above
+#:   the operator's motion (a few Hz) and below the 50-80 rad/s of the slave's PD, where
+#:   reflections between mismatched impedances ring.
+#: * ``drift_gain`` (1/s): 1/s, an ESTIMATE: the drift decays in ~1 s, slower than the
+#:   operator's motion so that it does not fight the waves.
+#: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 10 Hz,
+#:   above the operator's motion; the wave multiplies the velocity by b, and one count of an
+#:   encoder in one tick is ~0.24 m/s.  direct and tdpa use the exact rate of the quantized
+#:   pose, so that their master port's energy is exactly F . dx.
+#: * ``tdpa_deadband`` (N): 1 N, an ESTIMATE: 20 times the F/T sensor's noise (0.05 N,
+#:   LoopConfig.ft_noise) and above the tool's inertial forces in free motion.
+#: * ``char_length`` (m): 0.1 m, an ESTIMATE (the tool's size): weighs rotation against
+#:   translation where a controller must pick one direction in both (a damper on a twist).
+@dataclass
+class NetworkConfig:
+    architecture: str = "direct"
+    forward: Link = field(default_factory=Link)  # master -> slave
+    backward: Link = field(default_factory=Link)  # slave -> master
+    wave_b: float = 1000.0
+    wave_b_rot: float = 10.0
+    wave_filter_hz: float = 20.0
+    drift_gain: float = 1.0
+    velocity_filter_hz: float = 10.0
+    tdpa_deadband: float = 1.0
+    char_length: float = 0.1
+
+    def validate(self, dt: float) -> None:
+        if self.architecture not in N.ARCHITECTURES:
+            raise ValueError(f"architecture: {self.architecture!r} is not known; choose one "
+                             f"of {sorted(N.ARCHITECTURES)}")
+        self.forward.validate(dt, "forward")
+        self.backward.validate(dt, "backward")
+        for key in ("wave_b", "wave_b_rot", "char_length"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{key}: must be a finite value > 0, got {v!r}")
+        for key in ("wave_filter_hz", "drift_gain", "velocity_filter_hz", "tdpa_deadband"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key}: must be a finite value >= 0, got {v!r}")
+
+    @property
+    def ideal(self) -> bool:
+        """The thesis's loop: ``direct`` over a channel that delivers every packet at once."""
+        return (self.architecture == "direct" and self.forward.ideal and self.backward.ideal
+                and self.forward.period == self.backward.period)
+
+    def settings(self) -> dict:
+        """The settings a run's summary reports (``network``)."""
+        def link(k: Link) -> dict:
+            return {"delay_ms": 1e3 * k.delay, "jitter_ms": 1e3 * k.jitter, "loss": k.loss,
+                    "burst": k.burst, "send_period_ms": 1e3 * k.period}
+
+        out = {"architecture": self.architecture, "forward": link(self.forward),
+               "backward": link(self.backward)}
+        if self.architecture == "wave":
+            out.update(wave_b=self.wave_b, wave_b_rot=self.wave_b_rot,
+                       wave_filter_hz=self.wave_filter_hz, drift_gain=self.drift_gain)
+        elif self.architecture == "tdpa":
+            out.update(drift_gain=self.drift_gain, tdpa_deadband=self.tdpa_deadband)
+        return out
+
+    def kernel_args(self, n_ticks: int, dt: float, rng: np.random.Generator,
+                    force_scale: float, moment_scale: float, T_start: np.ndarray) -> tuple:
+        """The ``net`` tuple of the compiled tick (twin.network.sides) for a run of
+        ``n_ticks``; ``force_scale``/``moment_scale``: the renderer's (0: feedback off);
+        ``T_start``: the slave's pose command before the first packet (its ready pose)."""
+        self.validate(dt)
+        fwd = schedule(self.forward, n_ticks, dt, rng)
+        back = schedule(self.backward, n_ticks, dt, rng)
+        p = np.zeros(N.NP_SIZE)
+        p[N.NP_ARCH] = N.ARCHITECTURES[self.architecture]
+        p[N.NP_B], p[N.NP_B_ROT] = self.wave_b, self.wave_b_rot
+        # only wave filters the master's velocity: it multiplies it by b (the encoders' one-
+        # count steps, 0.24 m/s for a tick, would be forces); elsewhere the port's energy
+        # stays exactly F . dx
+        p[N.NP_A_VEL] = _lowpass(self.velocity_filter_hz, dt) if self.architecture == "wave" \
+            else 1.0
+        p[N.NP_A_WAVE] = _lowpass(self.wave_filter_hz, dt)
+        p[N.NP_DRIFT] = self.drift_gain
+        p[N.NP_R2] = self.char_length ** 2
+        p[N.NP_KF], p[N.NP_KM] = force_scale, moment_scale
+        p[N.NP_DT] = dt
+        p[N.NP_M_EVERY], p[N.NP_S_EVERY] = fwd.every, back.every
+        p[N.NP_DEADBAND] = self.tdpa_deadband
+        s = np.zeros(N.NS_SIZE)
+        s[N.NS_TSD:N.NS_TSD + 16] = np.asarray(T_start, float).ravel()
+        s[N.NS_TGIVEN:N.NS_TGIVEN + 16] = np.asarray(T_start, float).ravel()
+        s[[N.NS_HELD_M, N.NS_HELD_S, N.NS_SENT_M, N.NS_SENT_S]] = -1.0
+        s[N.NS_AGE:N.NS_AGE + 2] = math.nan
+        self.schedules = (fwd, back)
+        return (p, s, fwd.held, back.held, np.zeros((fwd.ring, N.PW)),
+                np.zeros((back.ring, N.PW)), np.zeros(N.PW), np.zeros(6), np.zeros(6),
+                np.zeros(6), np.zeros(6))
+
+
+def _lowpass(hz: float, dt: float) -> float:
+    """The coefficient ``a`` of ``y += a (x - y)`` for a first-order low-pass at ``hz``
+    (0: none, ``a = 1``)."""
+    return 1.0 if hz <= 0 else 1.0 - math.exp(-2.0 * math.pi * hz * dt)
+
+
+def from_params(p: dict) -> NetworkConfig:
+    """The network of a scenario's validated parameters (``delay_ms`` is the round trip,
+    split evenly between the directions; the other channel settings apply to both)."""
+    link = Link(delay=0.5e-3 * p["delay_ms"], jitter=1e-3 * p["jitter_ms"], loss=p["loss"],
+                burst=p["burst"], period=1e-3 * p["send_period_ms"])
+    return NetworkConfig(architecture=p["architecture"], forward=link, backward=link,
+                         wave_b=p["wave_b"], wave_b_rot=p["wave_b_rot"],
+                         wave_filter_hz=p["wave_filter_hz"], drift_gain=p["drift_gain"],
+                         velocity_filter_hz=p["velocity_filter_hz"],
+                         tdpa_deadband=p["tdpa_deadband"])
