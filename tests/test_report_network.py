@@ -11,6 +11,7 @@ slope K_ENV: transparency C.  The energy columns are a sine of known minimum.
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import re
@@ -110,6 +111,13 @@ def figures(page: str) -> list[dict]:
     return [json.loads(s) for s in re.findall(r"var f=(\{.*?\});Plotly\.newPlot", page)]
 
 
+def _array(v) -> np.ndarray:
+    """A plotly JSON array: a list, or a base64 typed array."""
+    if isinstance(v, dict):
+        return np.frombuffer(base64.b64decode(v["bdata"]), dtype=np.dtype(v["dtype"]))
+    return np.asarray(v, float)
+
+
 def _title(fig):
     return fig["layout"]["title"]["text"]
 
@@ -163,6 +171,9 @@ def test_network_section_figures_and_table(passive_report):
     fits = [d for d in tr["data"] if d["name"].startswith("fitted")]
     assert [d["name"] for d in fits] == [f"fitted perceived stiffness: {C * K_ENV / 1e3:.1f} kN/m",
                                          f"fitted environment stiffness: {K_ENV / 1e3:.1f} kN/m"]
+    sensed = next(d for d in tr["data"] if d["name"].startswith("sensed"))
+    pen = _array(sensed["x"]) * 1e-3  # drawn over the contact only: above 2 N at the slave
+    assert pen.min() == pytest.approx(2.0 / K_ENV, abs=SPEED * C * DT)
     track = figs["Position tracking through the network (slave base {0})"]
     names = [d["name"] for d in track["data"]]
     assert {"packet age at the master", "packet age at the slave"} <= set(names)

@@ -70,10 +70,27 @@ def is_network_run(run, params: dict) -> bool:
     return bool(period > _tick(run) * (1 + 1e-6))
 
 
-def loading(pen: np.ndarray, force: np.ndarray) -> np.ndarray:
-    """Mask of the loading samples the study fits a stiffness over: before the force's
-    peak, the force between CONTACT_FORCE_N and LOADING_TOP times the peak."""
-    ok = np.isfinite(pen) & np.isfinite(force)
+def contact_windows(t: np.ndarray, f_sensed: np.ndarray, params: dict):
+    """Masks (slave, master) of the contact: from the first to the last sample with the
+    sensed force above CONTACT_FORCE_N, and the same span one way (half the round trip
+    plus the mean jitter) later at the master, where that force arrives.  Outside it the
+    master feels no contact (a wave run's drag, a free motion's noise)."""
+    on = np.flatnonzero(f_sensed > CONTACT_FORCE_N)
+    ws, wm = np.zeros(len(t), bool), np.zeros(len(t), bool)
+    if not len(on):
+        return ws, wm
+    ws[on[0]:on[-1] + 1] = True
+    shift = (0.5 * _num(params.get("delay_ms", 0.0)) + _num(params.get("jitter_ms", 0.0))) * 1e-3
+    a, b = np.searchsorted(t, [t[on[0]] + shift, t[on[-1]] + shift])
+    wm[a:b + 1] = True
+    return ws, wm
+
+
+def loading(pen: np.ndarray, force: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """Mask of the loading samples in ``window`` (:func:`contact_windows`): before the
+    force's peak there, the force between CONTACT_FORCE_N and LOADING_TOP times the peak
+    (the study's rule, twin.study.measures)."""
+    ok = np.isfinite(pen) & np.isfinite(force) & window
     m = np.zeros(len(force), bool)
     if not ok.any():
         return m
@@ -83,11 +100,12 @@ def loading(pen: np.ndarray, force: np.ndarray) -> np.ndarray:
     return m
 
 
-def stiffness_line(pen: np.ndarray, force: np.ndarray, k: float | None) -> dict | None:
+def stiffness_line(pen: np.ndarray, force: np.ndarray, window: np.ndarray,
+                   k: float | None) -> dict | None:
     """The line ``force = k pen + c`` drawn for a measured stiffness ``k`` (N/m), through the
     mean of the loading samples: ``{"k_N_m", "c_N", "samples", "pen_range_m"}``, None
     without ``k`` or loading samples."""
-    m = loading(pen, force)
+    m = loading(pen, force, window)
     if k is None or not m.any():
         return None
     return {"k_N_m": k, "c_N": _f(np.mean(force[m] - k * pen[m])), "samples": int(m.sum()),
@@ -116,6 +134,8 @@ def arrays(run, params: dict) -> dict | None:
         out["pen_slave"] = h - out["p_slave"][:, 2]
         out["f_displayed_z"] = -out["f_master"][:, 2]
         out["f_sensed_z"] = -out["f_slave"][:, 2]
+        out["contact_slave"], out["contact_master"] = contact_windows(
+            out["t"], out["f_sensed_z"], params)
     return out
 
 
@@ -139,8 +159,10 @@ def report_extras(a: dict, m: dict) -> dict:
            "packets_arrived": [int(np.sum(a["arrived"][:, i] > 0.5)) for i in range(2)]}
     if "pen_master" in a:
         out["fit_perceived"] = stiffness_line(a["pen_master"], a["f_displayed_z"],
+                                              a["contact_master"],
                                               m.get("stiffness_perceived_N_m"))
         out["fit_environment"] = stiffness_line(a["pen_slave"], a["f_sensed_z"],
+                                                a["contact_slave"],
                                                 m.get("stiffness_environment_N_m"))
         out["table_height_m"] = a["table_height_m"]
     return out

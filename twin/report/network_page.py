@@ -12,10 +12,14 @@ from plotly.subplots import make_subplots
 
 from . import tables
 from .figures import AXIS_COLOURS, layout, note, trace
-from .metrics import CONTACT_FORCE_MIN
+from .network import CONTACT_FORCE_N
 from .tables import DASH, num
 
 SIDES = ("master", "slave")
+#: Display of the study's oscillation amplitudes (another key: as it is, 4 digits).
+OSCILLATION = {"force_N": ("slave force", 1, 3, "N"),
+               "master_position_m": ("master position", 1e3, 4, "mm"),
+               "master_speed_m_s": ("master speed", 1e3, 2, "mm/s")}
 
 
 def _passive_text(m: dict) -> str:
@@ -60,19 +64,20 @@ def _fit_line(fit, colour, name):
 def transparency(a: dict, m: dict) -> go.Figure | None:
     """Force on +z0 against penetration below the table top: the force displayed at the
     master against the mapped master's penetration, the sensed force against the slave's,
-    over the contact samples, each with its fitted stiffness line."""
+    over the contact (``twin.report.network.contact_windows``), each with the line of its
+    measured stiffness."""
     fm, fs = m.get("fit_perceived"), m.get("fit_environment")
     if not fm and not fs:
         return None
     fig = go.Figure()
-    for fit, pen, f, colour, name, fitname in (
-            (fm, a["pen_master"], a["f_displayed_z"], "#d62728",
+    for fit, pen, f, window, colour, name, fitname in (
+            (fm, a["pen_master"], a["f_displayed_z"], a["contact_master"], "#d62728",
              "displayed (-master_wrench z) vs master penetration", "perceived"),
-            (fs, a["pen_slave"], a["f_sensed_z"], "#1f77b4",
+            (fs, a["pen_slave"], a["f_sensed_z"], a["contact_slave"], "#1f77b4",
              "sensed (-slave_wrench z) vs slave penetration", "environment")):
         if not fit:
             continue
-        sel = np.isfinite(pen) & np.isfinite(f) & (pen > 0)
+        sel = np.isfinite(pen) & np.isfinite(f) & window
         fig.add_trace(go.Scatter(x=(pen[sel] * 1e3).astype(np.float32),
                                  y=f[sel].astype(np.float32), mode="lines", name=name,
                                  line={"color": colour, "width": 1.2}, opacity=0.6))
@@ -85,7 +90,8 @@ def transparency(a: dict, m: dict) -> go.Figure | None:
     fig.update_yaxes(title_text="force along +z0 (N)")
     layout(fig, title, height=430)
     fig.update_layout(hovermode="closest")
-    note(fig, f"fits over the samples above {CONTACT_FORCE_MIN:g} N and below the top", y=0.15)
+    note(fig, f"over the contact (sensed force above {CONTACT_FORCE_N:g} N; at the master "
+              "one way later);<br>lines: the measured stiffness through the loading samples")
     return fig
 
 
@@ -153,12 +159,11 @@ def table(ms: list[dict], labels: list[str]):
                        ("loss", "loss rate")):
         rows.append([label] + [tables.param(m.get(key, DASH)) for m in ms])
     rows += [[label] + [num(m.get(k), sc, d, u) for m in ms] for label, k, sc, d, u in spec]
-    for key, label, sc, d, u in (("force_N", "oscillation: slave force residual RMS", 1, 3,
-                                  "N"),
-                                 ("master_speed_m_s", "oscillation: master speed residual RMS",
-                                  1e3, 2, "mm/s")):
-        rows.append([label] + [num((m.get("oscillation_amplitude") or {}).get(key), sc, d, u)
-                               for m in ms])
+    osc = [m.get("oscillation_amplitude") or {} for m in ms]
+    for key in dict.fromkeys(k for o in osc for k in o):
+        what, sc, d, u = OSCILLATION.get(key, (key, 1, 4, ""))
+        rows.append([f"oscillation: {what} residual RMS"] + [num(o.get(key), sc, d, u)
+                                                              for o in osc])
     rows.append(["dissipated by the passivity controllers (master / slave)"] +
                 [_list(m.get("dissipated_J"), 1e3, 3, "mJ") for m in ms])
     rows.append(["packet age, mean (at master / at slave)"] +
