@@ -29,7 +29,7 @@ STEPS = ("mj_step1", "sense", "control", "guard", "actuate", "record", "mj_step2
 
 @njit(cache=False)
 def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-                 noise, rows, ev, flt, acc):
+                 noise, rows, ev, flt, net, acc):
     """run_block's sequence with the clock between the steps (acc: seconds per step)."""
     sc = K.scratch()
     tk = np.zeros(K.TK_SIZE)
@@ -45,14 +45,14 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
         K.sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
         c2 = K._clock(fn, ts)
         K.control(t, c1, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
-                  tick % every == 0, wd, flt)
+                  tick % every == 0, wd, flt, net)
         c3 = K._clock(fn, ts)
         K.guard(t, lp, ls, wd, tk, ev, flt)
         c4 = K._clock(fn, ts)
         K.actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, c1,
                   flt)
         c5 = K._clock(fn, ts)
-        K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k])
+        K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k], net)
         c6 = K._clock(fn, ts)
         ccall(fn[F_STEP2], (m_addr, d_addr))
         c7 = K._clock(fn, ts)

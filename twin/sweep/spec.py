@@ -54,7 +54,7 @@ SUMMARY_FIELDS = ("scenario", "status", "parameters", "log", "simulated_time_s",
                   "real_time_factor", "ticks", "controller_time_us", "closure_violation_max_m",
                   "watchdog_trips", "mujoco_warnings", "drive_saturated_ticks",
                   "slave_unreachable_ticks", "rejected_master_readings",
-                  "master_final_speed_rad_s", "faults")
+                  "master_final_speed_rad_s", "faults", "network")
 REPORT_FIELDS = ("scenario", "seed", "parameters", "status", "complete", "truncated", "notice",
                  "t_start_s", "t_end_s", "closure_violation_max_m", "events", "tracking",
                  "jumps", "branch_switches", "force_feedback", "contact", "thresholds")

@@ -92,6 +92,9 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
         sink.meta, foxglove_rate, live = meta, 0.0, None
     start = time.perf_counter()
     loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
+    from twin.study.measures import NetworkMeter
+
+    meter = NetworkMeter(TELEOP_LAYOUT, params, name)  # the summary's ``network``
     for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
         loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
                     value=float(f["value"] or 0))
@@ -122,6 +125,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 rows = loop.step(k)
                 events = loop.pop_events()
                 log.write_block(rows, events)
+                meter.update(rows)
                 if session is not None:
                     session.done(rows, events)
                 done += k
@@ -140,6 +144,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
             sys.stderr.write("\n")
         wall = time.perf_counter() - start
         summary = _summary(name, params, loop, wall, status, mcap_path)
+        summary["network"] = _network(loop, meter)
         if session is not None:
             summary["pacing"] = session.summary()
         with _signals_held():  # a second Ctrl-C/SIGTERM must not cut the summary off
@@ -193,6 +198,17 @@ class _signals_held:
 
             signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
         return False
+
+
+def _network(loop: TeleopLoop, meter) -> dict:
+    """The run's ``network``: the channel each way and the architecture's gains, and the
+    measures of twin.study.measures (docs/network.md)."""
+    out = loop.cfg.network.settings()
+    try:
+        out.update(meter.summary())
+    except Exception as e:  # a summary also when a measure cannot be made of what ran
+        out["error"] = f"{type(e).__name__}: {e}"
+    return out
 
 
 def _summary(name, params, loop, wall, status, mcap_path) -> dict:
