@@ -8,7 +8,7 @@ the network (minus what it displays, before the renderer's force scale); the sla
 gets a pose command and puts ``F_s`` on the environment (minus the tared F/T reading).
 Power into the network is ``F_m . xd_m`` at the master port and ``-F_s . xd_s`` at the
 slave port; the passivity observer of the whole network is
-``E(t) = int(F_m . xd_m) - int(F_s . xd_s)`` (Ryu and Hannaford 2002, for a two-port).
+``E(t) = int(F_m . xd_m) - int(F_s . xd_s)`` (Hannaford and Ryu 2002, for a two-port).
 
 Architectures (``NP_ARCH``):
 
@@ -25,13 +25,14 @@ Architectures (``NP_ARCH``):
   mismatch sends round the loop, and limited so that a receiver never lets out more wave
   energy than the sender has put in up to the packet it holds (each packet carries the
   sender's running total): held, jittered or lost packets then cannot make energy (the
-  energy-based reconstruction of Hirche and Buss 2007).  Position drift (wave round trips,
+  energy-based reconstruction of Hirche and Buss 2004).  Position drift (wave round trips,
   losses) is corrected by adding ``drift_gain * (pose the master sent - pose command)`` to
   the slave's velocity, with the part along ``F_s`` that would put energy out removed.
-* ``ARCH_TDPA``: the time-domain passivity approach for a delayed network (Ryu and
-  Hannaford 2002; Artigas, Ryu and Preusche 2010, position-force: Ryu, Artigas and Preusche
-  2010).  Position (velocity) forward, force back, as ``direct``; each side observes its
-  port's input and output energy and sends its input energy in the packets.  The slave's
+* ``ARCH_TDPA``: the time-domain passivity approach for a delayed network (Hannaford and
+  Ryu 2002; Ryu, Kwon and Hannaford 2004; in the position-force form for a time-varying
+  delay of Ryu, Artigas and Preusche 2010).  Position (velocity) forward, force back, as
+  ``direct``; each side observes its port's input and output energy and sends its input
+  energy in the packets.  The slave's
   passivity controller (admittance type) keeps its output energy within the master's
   input energy it has received, by taking out the velocity along ``F_s``; the master's
   (impedance type) keeps the energy it displays within the slave's input energy it has

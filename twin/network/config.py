@@ -20,7 +20,11 @@ from .channel import Link, schedule
 #:   1000 N s/m gives 20 kN/m at 100 ms round trip against the ~50 kN/m of the slave's
 #:   stiff PD on the table (contact.toml); the price is an inertia b T (50 kg at the slave,
 #:   1.15 kg at the master through the contact scenario's force scale 0.023) in free motion.
-#: * ``wave_b_rot`` (N m s/rad): ``wave_b`` times the characteristic length squared.
+#: * ``wave_b_rot`` (N m s/rad): 0.1, an ESTIMATE bounded by the master's wrist: its
+#:   orientation is read in steps of 4.4 mrad (the roll's 1440 counts), so b_rot times
+#:   that rate is a moment, and the renderer scales the whole wrench down when one motor
+#:   would saturate; at 10 N m s/rad (``wave_b`` times (0.1 m)^2) the moments took the
+#:   displayed contact force down to 8 % of the sensed one (measured, contact, no delay).
 #: * ``wave_filter_hz``: the received wave's first-order low-pass, an ESTIMATE: 20 Hz, above
 #:   the operator's motion (a few Hz) and below the 50-80 rad/s of the slave's PD, where
 #:   reflections between mismatched impedances ring.
@@ -40,7 +44,7 @@ class NetworkConfig:
     forward: Link = field(default_factory=Link)  # master -> slave
     backward: Link = field(default_factory=Link)  # slave -> master
     wave_b: float = 1000.0
-    wave_b_rot: float = 10.0
+    wave_b_rot: float = 0.1
     wave_filter_hz: float = 20.0
     drift_gain: float = 1.0
     velocity_filter_hz: float = 10.0

@@ -56,7 +56,7 @@ def _network() -> dict[str, Param]:
                                 doc="time between packets (ms, whole ticks)"),
         "wave_b": Param(float, 1.0, 1e5, default=1000.0,
                         doc="wave impedance, translation (N s/m)"),
-        "wave_b_rot": Param(float, 0.01, 1e3, default=10.0,
+        "wave_b_rot": Param(float, 0.001, 1e3, default=0.1,
                             doc="wave impedance, rotation (N m s/rad)"),
         "wave_filter_hz": Param(float, 0.0, 500.0, default=20.0,
                                 doc="low-pass of the received wave (Hz; 0: none)"),

@@ -16,7 +16,7 @@ from twin import scenarios
 from twin._outputs import write_text_atomic
 from twin.live.session import LiveOptions
 from twin.log import Run, RunLogger
-from twin.log.ticks import TELEOP_LAYOUT
+from twin.log.ticks import TELEOP_LAYOUT, TickLayout
 
 from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
 
@@ -68,6 +68,14 @@ class RowsSink:
 #: (docs/logging.md, Cost).
 DERIVED_EVERY = 3
 
+#: The log's rows when the network is the ideal one (the thesis's loop): without the
+#: ``/network`` topic, the layout's last, which then says nothing the other topics do not
+#: (the same pose and wrench at both ports; the observer is zero) and would cost a fifth of
+#: the log (0.39 MB per simulated second of free motion instead of 0.32).  The summary's
+#: ``network`` is measured on every row all the same.
+IDEAL_LAYOUT = TickLayout(TELEOP_LAYOUT.topics[:-1])
+assert TELEOP_LAYOUT.topics[-1].topic == "/network"
+
 
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
                  foxglove_rate: float = 100.0, live: LiveOptions | None = None,
@@ -113,8 +121,11 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
             if session.server is not None:
                 print(f"twin run: serving {name} on {session.server.url} (Foxglove: Open "
                       f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
+        ideal = cfg.network.ideal
+        logged = IDEAL_LAYOUT.width if ideal and sink is None else TELEOP_LAYOUT.width
         with sink if sink is not None else RunLogger(
-                mcap_path, meta, static_frames=frames, tf_frames=TF_FRAMES,
+                mcap_path, meta, layout=IDEAL_LAYOUT if ideal else TELEOP_LAYOUT,
+                static_frames=frames, tf_frames=TF_FRAMES,
                 foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
                 derived=derived, derived_every=DERIVED_EVERY) as log:
             done = 0
@@ -124,7 +135,8 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                     session.wait(float(loop.data.time))  # the block's first tick
                 rows = loop.step(k)
                 events = loop.pop_events()
-                log.write_block(rows, events)
+                log.write_block(rows if logged == rows.shape[1]
+                                else np.ascontiguousarray(rows[:, :logged]), events)
                 meter.update(rows)
                 if session is not None:
                     session.done(rows, events)
