@@ -208,9 +208,9 @@ def test_same_seed_same_run_with_jitter_and_loss(arch):
 
 
 @pytest.mark.parametrize("sets, what", [
-    (["burst=0.5", "loss=0.1"], "burst"),
+    (["burst=0.5", "loss=0.1"], "^burst: "),
     (["architecture=wave", "feedback=false"], "feedback=true"),
-    (["send_period_ms=2.5"], "period"),
+    (["send_period_ms=2.5"], "^send_period_ms: must be a whole number of 1 ms ticks"),
     (["architecture=udp"], "architecture"),
 ])
 def test_bad_network_settings_name_the_key(sets, what):

@@ -61,8 +61,8 @@ class Link:
                              f"got {self.burst!r}")
         every = self.period / dt
         if not (math.isfinite(every) and every >= 1.0 - _EPS and abs(every - round(every)) < 1e-6):
-            raise ValueError(f"{name}.period: must be a whole number of {dt} s ticks, got "
-                             f"{self.period!r}")
+            raise ValueError(f"{name}.period: must be a whole number of {1e3 * dt:g} ms ticks, "
+                             f"got {1e3 * self.period:g} ms")
 
     def every(self, dt: float) -> int:
         return max(1, round(self.period / dt))

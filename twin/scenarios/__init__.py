@@ -151,6 +151,11 @@ def _build_contact(p: dict[str, ParamValue]) -> Built:
     return cfg, down_and_press(dev.home_pose, depth, p["approach"], p["hold"]), None
 
 
+#: The scenario key of each field of a link (twin.network.Link).
+_LINK_KEYS = {"delay": "delay_ms", "jitter": "jitter_ms", "loss": "loss", "burst": "burst",
+              "period": "send_period_ms"}
+
+
 def _networked(build: Builder) -> Builder:
     """``build``, then the network of the parameters into the loop configuration."""
     def wrapped(p: dict[str, ParamValue]) -> Built:
@@ -160,8 +165,12 @@ def _networked(build: Builder) -> Builder:
         cfg.network = from_params(p)
         try:
             cfg.network.validate(cfg.control_dt)
-        except ValueError as e:
-            raise ParamError(str(e)) from None
+        except ValueError as e:  # named by the scenario's key, both directions being one
+            text = str(e)
+            for field, key in _LINK_KEYS.items():
+                for side in ("forward", "backward"):
+                    text = text.replace(f"{side}.{field}:", f"{key}:")
+            raise ParamError(text) from None
         if cfg.network.architecture != "direct" and not cfg.master.feedback:
             raise ParamError(f"architecture: {cfg.network.architecture} renders the force its "
                              "ports make; it needs feedback=true")
