@@ -8,13 +8,17 @@ import numpy as np
 import pytest
 
 from twin.controllers.mapping import TeleopMap
+from twin.hardware.ft_sensor import FORCE_RANGE
 from twin.log.ticks import TELEOP_LAYOUT as L
 from twin.study.measures import (
-    FORCE_OSC_BOUND_N,
+    FORCE_OSC_FLOOR_N,
+    FORCE_OSC_REL,
     PASSIVE_TOL_J,
     NetworkMeter,
     mapped_master_position,
+    master_torque_limit,
     network_measures,
+    with_watchdog,
 )
 
 DT = 0.001
@@ -164,13 +168,13 @@ def _oscillation(amplitude):
 def test_growing_oscillation_is_unstable():
     # over the bound at the end
     m = _oscillation(lambda t: 0.05 * np.exp(t))
-    assert m["oscillation_amplitude"]["force_N"] > FORCE_OSC_BOUND_N
+    assert m["oscillation_amplitude"]["force_N"] > FORCE_OSC_FLOOR_N
     assert m["stable"] is False
     # still under the bound, but more than doubling from one second to the next
     m = _oscillation(lambda t: 0.01 * np.exp(math.log(80) / 5 * t))
-    assert m["oscillation_amplitude"]["force_N"] < FORCE_OSC_BOUND_N
+    assert m["oscillation_amplitude"]["force_N"] < FORCE_OSC_FLOOR_N
     assert m["growth"]["force_oscillation"] > 2
-    assert m["stable"] is False
+    assert m["stable"] is False and m["stability"]["reasons"] == ["growth"]
 
 
 def test_decaying_oscillation_is_stable():
@@ -185,6 +189,7 @@ def test_nonfinite_rows_are_unstable():
     ps[1500, 1] = np.nan
     m = network_measures(rows_for(t, p, ps), L, {})
     assert m["stable"] is False and m["position_rms_m"] is None
+    assert "non-finite" in m["stability"]["reasons"]
 
 
 @pytest.mark.parametrize("nan_energy", [False, True])
@@ -203,3 +208,97 @@ def test_meter_equals_batch(nan_energy):
         buf[:] = -1.0  # the loop reuses its buffer
     assert meter.summary() == network_measures(r, L, params)
     assert (meter.summary()["energy_min_J"] is None) == nan_energy
+
+
+# -- the stability detector on the reference behaviours of the contact's hold ---------------
+HOLD = {"press_depth": 0.0008, "approach": 3.0, "hold": 2.0}
+
+
+def held_press(force, *, delay_ms=0.0, noise=0.05, seed=1):
+    """8 s of a press: the sensed (and displayed) force along -z0 is ``force(t)`` (N) from
+    2.8 s to 5.4 s, zero before and after, with the F/T noise; the F/T reading is the
+    slave's force (+z up), tared."""
+    n = 8000
+    t, p = still(n)
+    rng = np.random.default_rng(seed)
+    F = np.where((t > 2.8) & (t < 5.4), force(t), 0.0) + noise * rng.standard_normal(n)
+    w = np.zeros((n, 3))
+    w[:, 2] = -F
+    w[:, 0] = 1e-3 + noise * rng.standard_normal(n)  # tared: nonzero from the first row
+    r = rows_for(t, p, p, f_master=w, f_slave=w)
+    c = col("/slave/wrench", "force")
+    r[:, c:c + 3] = -w
+    params = dict(HOLD, delay_ms=delay_ms, architecture="direct")
+    return t, r, params
+
+
+def test_a_steady_press_with_a_step_is_stable():
+    # 22 N, stepping to 26.5 N in the middle of the last window (a stiction step of the
+    # master): its residual about one line is over the old 1 N bound, under 10 % of the
+    # force
+    _, r, params = held_press(lambda t: np.where(t < 4.55, 22.0, 26.5), delay_ms=100)
+    m = network_measures(r, L, params)
+    osc = m["oscillation_amplitude"]["force_N"]
+    assert FORCE_OSC_FLOOR_N < osc < FORCE_OSC_REL * 22.0
+    assert m["stable"] is True and m["stability"]["reasons"] == []
+    assert m["stability"]["in_hold"] is True
+
+
+def test_a_slow_sustained_swing_is_an_oscillation():
+    # 15-40 N at a 1.7 s period (the direct loop at 500 ms, if it did not settle): a
+    # 0.2 s smoother would take it for the trend
+    _, r, params = held_press(lambda t: 27.5 + 12.5 * np.sin(2 * np.pi * t / 1.7),
+                              delay_ms=500)
+    m = network_measures(r, L, params)
+    assert m["oscillation_amplitude"]["force_N"] > 1.5 * m["stability"]["force_bound_N"]
+    assert m["stable"] is False and m["stability"]["reasons"] == ["oscillation"]
+
+
+def test_a_ringing_that_decays_is_stable():
+    # the same swing decaying with a 0.4 s time constant from the press on: the last
+    # window is still over the bound, but under half of the one before
+    _, r, params = held_press(lambda t: 25.0 + 15.0 * np.exp(-(t - 2.8) / 0.4)
+                              * np.sin(2 * np.pi * t / 1.7), delay_ms=500)
+    m = network_measures(r, L, params)
+    st = m["stability"]
+    assert m["oscillation_amplitude"]["force_N"] < 0.5 * st["force_residual_before_N"]
+    assert m["stable"] is True
+
+
+def test_a_clipped_ft_reading_is_unstable():
+    # the force grows into the sensor's range and stays there: the reading stops moving
+    def force(t):
+        return np.minimum(FORCE_RANGE - 4.5, 20.0 * np.exp(t - 3.0))
+    _, r, params = held_press(force, noise=0.0)
+    c = col("/slave/wrench", "force")
+    r[:, c:c + 2] += 0.05 * np.random.default_rng(2).standard_normal((len(r), 2))
+    m = network_measures(r, L, params)
+    assert m["stability"]["ft_flat_ticks"] > 1000
+    assert "ft-saturated" in m["stability"]["reasons"] and m["stable"] is False
+    # a noisy reading at the same force does not repeat
+    _, r, params = held_press(lambda t: np.full_like(t, FORCE_RANGE - 5.0))
+    assert network_measures(r, L, params)["stability"]["ft_flat_ticks"] < 5
+
+
+def test_the_master_at_its_torque_limit_is_unstable():
+    _, r, params = held_press(lambda t: np.full_like(t, 20.0))
+    c = col("/master/joint_state", "effort")
+    lim = master_torque_limit()
+    r[4000:4010, c:c + 7] = lim  # an impact's ten ticks: allowed
+    assert network_measures(r, L, params)["stable"] is True
+    r[4000:4100, c + 1] = -lim[1]  # a tenth of a second at the limit
+    m = network_measures(r, L, params)
+    assert m["stability"]["master_saturated_ticks"] == 100
+    assert m["stability"]["reasons"] == ["master-saturated"]
+
+
+def test_a_watchdog_trip_is_unstable():
+    _, r, params = held_press(lambda t: np.full_like(t, 20.0))
+    m = network_measures(r, L, params)
+    assert m["stable"] is True
+    w = with_watchdog(m, 1)
+    assert w["stable"] is False and w["stability"]["reasons"] == ["watchdog"]
+    assert with_watchdog(m, 0)["stable"] is True
+    meter = NetworkMeter(L, params)
+    meter.update(r)
+    assert meter.summary(watchdog_trips=3) == with_watchdog(m, 3)

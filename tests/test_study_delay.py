@@ -27,7 +27,7 @@ def test_the_grid_is_the_specs():
     assert not any(s.startswith("feedback") for s in D.overrides(contact))
 
 
-def stub(cell, duration):
+def stub(cell, duration, extra=()):
     """Direct goes unstable (and active) from 50 ms; the others pay in transparency."""
     bad = cell["architecture"] == "direct" and cell["delay_ms"] >= 50
     contact = cell["scenario"] == "contact"

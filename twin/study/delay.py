@@ -4,12 +4,14 @@ The grid (issue 11; docs/network.md, The delay study): scenarios ``contact`` and
 ``free-motion`` (with ``feedback=true``: every architecture renders a force) x
 architectures ``direct``, ``wave``, ``tdpa`` x round trip delays {0, 10, 50, 100, 250,
 500} ms x loss {0, 0.1} (each way) x jitter {0, 5} ms (each way): 144 cells, each one run
-of the scenario (its file's duration unless ``--duration``) kept in memory
+of the scenario (its file's duration unless ``--duration``; ``--set KEY=VALUE`` sets a
+parameter of every cell, e.g. ``--scenarios contact --set force_scale=0.1``) kept in memory
 (``twin.teleop.RowsSink``: no log written), measured by ``twin.study.measures``.
 
 Writes under ``--out DIR`` (default ``renders/study/delay``): ``study.json`` (or
 ``--json FILE``: a list, one row per cell: the cell's keys, ``status``, ``error``,
-``wall_s`` and the network measures), ``study.md`` (the tables) and ``study.html``
+``wall_s`` and the network measures), ``study.md`` (the tables; an unstable cell's
+failed checks in brackets, twin.study.measures) and ``study.html``
 (self-contained: plotly inlined; per architecture, each metric against the delay).  The
 table and the plots are made from the rows alone.
 
@@ -62,20 +64,23 @@ def cells(scenarios=SCENARIOS, architectures=ARCHITECTURES, delays_ms=DELAYS_MS,
             for j in jitters_ms]
 
 
-def overrides(cell: dict) -> list[str]:
-    """The ``--set`` overrides of a cell (free-motion renders a force: feedback=true)."""
-    sets = [f"architecture={cell['architecture']}", f"delay_ms={cell['delay_ms']:g}",
-            f"loss={cell['loss']:g}", f"jitter_ms={cell['jitter_ms']:g}"]
+def overrides(cell: dict, extra: tuple[str, ...] = ()) -> list[str]:
+    """The ``--set`` overrides of a cell (free-motion renders a force: feedback=true),
+    after the study's own ``extra`` ones (``--set``: the cell's keys win)."""
+    sets = list(extra) + [f"architecture={cell['architecture']}",
+                          f"delay_ms={cell['delay_ms']:g}", f"loss={cell['loss']:g}",
+                          f"jitter_ms={cell['jitter_ms']:g}"]
     if cell["scenario"] == "free-motion":
         sets.append("feedback=true")
     return sets
 
 
-def cell_parameters(cell: dict, duration: float | None = None) -> dict:
+def cell_parameters(cell: dict, duration: float | None = None,
+                    extra: tuple[str, ...] = ()) -> dict:
     """The cell's validated scenario parameters (``twin.scenarios.parameters``)."""
     from twin import scenarios
 
-    return scenarios.parameters(cell["scenario"], overrides(cell), duration)
+    return scenarios.parameters(cell["scenario"], overrides(cell, extra), duration)
 
 
 # -- one cell -------------------------------------------------------------------------------
@@ -84,16 +89,18 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def run_cell(cell: dict, duration: float | None = None) -> dict:
+def run_cell(cell: dict, duration: float | None = None, extra: tuple[str, ...] = ()) -> dict:
     """Run one cell in this process, in memory; ``{"status", "error", "network"}`` (the
     summary's ``network`` measures, or ``network_measures`` of the rows when the summary
-    has none).  A run that raises is status "error" with its one line."""
+    has none; the run's watchdog trips applied: ``measures.with_watchdog``).  ``extra``:
+    the study's ``--set`` overrides.  A run that raises is status "error" with its one
+    line."""
     import shutil
     import tempfile
 
     from twin.teleop.run import RowsSink, run_scenario
 
-    params = cell_parameters(cell, duration)
+    params = cell_parameters(cell, duration, extra)
     tmp = Path(tempfile.mkdtemp(prefix="twin-study-"))
     try:
         sink = RowsSink()
@@ -104,6 +111,9 @@ def run_cell(cell: dict, duration: float | None = None) -> dict:
 
             run = sink.run(summary["status"])
             net = network_measures(run.rows(), run.layout, params, scenario=cell["scenario"])
+        from .measures import with_watchdog
+
+        net = with_watchdog(net, int(summary.get("watchdog_trips") or 0))
         return {"status": summary["status"], "error": None, "network": net}
     except Exception as exc:  # noqa: BLE001 - the cell fails, the study goes on
         return {"status": "error", "error": _one_line(exc), "network": None}
@@ -124,9 +134,9 @@ def make_row(cell: dict, result: dict, wall_s: float) -> dict:
     return row
 
 
-def _timed(runner, cell, duration):
+def _timed(runner, cell, duration, extra=()):
     t0 = time.perf_counter()
-    res = runner(cell, duration)
+    res = runner(cell, duration, tuple(extra))
     return res, time.perf_counter() - t0
 
 
@@ -137,16 +147,17 @@ def _warm_worker() -> None:
 
 
 def run_study(grid: list[dict], duration: float | None = None, workers: int = 1,
-              runner=None, progress=None) -> list[dict]:
-    """The rows of ``grid``, in its order.  ``runner(cell, duration) -> result`` (default
-    ``run_cell``; a module-level function when ``workers > 1``: it is sent to the worker
-    processes); ``progress(done, total)`` after each cell."""
+              runner=None, progress=None, extra: tuple[str, ...] = ()) -> list[dict]:
+    """The rows of ``grid``, in its order.  ``runner(cell, duration, extra) -> result``
+    (default ``run_cell``; a module-level function when ``workers > 1``: it is sent to
+    the worker processes); ``extra``: ``--set`` overrides of every cell;
+    ``progress(done, total)`` after each cell."""
     runner = run_cell if runner is None else runner
     rows: list[dict | None] = [None] * len(grid)
     done = 0
     if workers <= 1 or len(grid) <= 1:
         for i, cell in enumerate(grid):
-            rows[i] = make_row(cell, *_timed(runner, cell, duration))
+            rows[i] = make_row(cell, *_timed(runner, cell, duration, extra))
             done += 1
             if progress:
                 progress(done, len(grid))
@@ -157,7 +168,7 @@ def run_study(grid: list[dict], duration: float | None = None, workers: int = 1,
     init = _warm_worker if runner is run_cell else None
     with ProcessPoolExecutor(max_workers=min(workers, len(grid)),
                              mp_context=mp.get_context("spawn"), initializer=init) as pool:
-        futures = {pool.submit(_timed, runner, cell, duration): i
+        futures = {pool.submit(_timed, runner, cell, duration, tuple(extra)): i
                    for i, cell in enumerate(grid)}
         try:
             for fut in as_completed(futures):
@@ -238,10 +249,13 @@ def markdown(rows: list[dict], margin: dict | None = None, wall_s: float | None 
             if r["scenario"] != s:
                 continue
             osc = (r.get("oscillation_amplitude") or {}).get("force_N")
+            why = (r.get("stability") or {}).get("reasons") or []
+            stable = _fmt(r["stable"]) + (f" ({', '.join(why)})" if why and
+                                          r["stable"] is False else "")
             status = "" if r["status"] == "completed" else f" ({r['status']})"
             lines.append(
                 f"| {r['architecture']}{status} | {r['delay_ms']:g} | {r['loss']:g} | "
-                f"{r['jitter_ms']:g} | {_fmt(r['stable'])} | {_fmt(r['passive'])} | "
+                f"{r['jitter_ms']:g} | {stable} | {_fmt(r['passive'])} | "
                 f"{_fmt(r['energy_min_J'], 1e3)} | {_fmt(r['position_rms_m'], 1e3)} | "
                 f"{_fmt(r['position_lag_s'], 1e3)} | {_fmt(r['force_error_rms_N'])} | "
                 f"{_fmt(osc)} | {_fmt(r['transparency'])} |")
@@ -372,6 +386,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="mean jitter each way (ms), comma-separated (default %(default)s)")
     d.add_argument("--duration", metavar="S",
                    help="simulated seconds of every run (default: each scenario's file)")
+    d.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                   dest="sets", help="a scenario parameter of every cell (repeatable; "
+                                     "the cell's own architecture, delay, loss and jitter "
+                                     "win), e.g. --scenarios contact --set force_scale=0.1")
     d.add_argument("--workers", metavar="N", help="worker processes (default: one per core)")
     d.add_argument("--quiet", action="store_true", help="no progress line")
     return p
@@ -434,9 +452,20 @@ def run(args, runner=None) -> int:
     grid, duration, workers = parse_grid(args)
     if not str(args.out).strip():
         raise StudyError("--out: empty path")
-    if runner is None:  # every cell's parameters, before anything runs
+    extra = tuple(getattr(args, "sets", None) or ())
+    for s in extra:
+        if "=" not in s or not s.split("=", 1)[0].strip():
+            raise StudyError(f"--set: expected KEY=VALUE, got {s!r}")
+    if runner is None or extra:  # every cell's parameters, before anything runs
+        from twin.scenarios.params import ParamError
+
         for cell in grid:
-            cell_parameters(cell, duration)
+            try:
+                cell_parameters(cell, duration, extra)
+            except ParamError as e:
+                if not extra:
+                    raise
+                raise StudyError(f"--set: {cell['scenario']}: {e}") from None
     reason = writable_dir(args.out)
     if reason is not None:
         raise StudyError(f"--out: cannot write into {str(args.out)!r} ({reason})")
@@ -455,10 +484,11 @@ def run(args, runner=None) -> int:
     if runner is None:
         from twin.sweep.runner import warm_kernels
 
-        warm_kernels(grid[0]["scenario"], cell_parameters(grid[0], 0.01),
+        warm_kernels(grid[0]["scenario"], cell_parameters(grid[0], 0.01, extra),
                      lambda m: print(f"twin study: {m}", file=sys.stderr, flush=True))
     t0 = time.perf_counter()
-    rows = run_study(grid, duration, workers if runner is None else 1, runner, progress)
+    rows = run_study(grid, duration, workers if runner is None else 1, runner, progress,
+                     extra)
     wall = time.perf_counter() - t0
     if show:
         sys.stderr.write("\n")
@@ -486,6 +516,8 @@ def _command(args) -> str:
     for k, v in defaults.items():
         if getattr(args, k) != v:
             parts.append(f"--{k} {getattr(args, k)}")
+    for s in getattr(args, "sets", None) or ():
+        parts.append(f"--set {s}")
     if args.duration is not None:
         parts.append(f"--duration {args.duration}")
     if str(args.out) != DEFAULT_OUT:

@@ -10,7 +10,7 @@ mapped master position.
 
 ``network_measures(rows, layout, params)`` computes the dict the run summary carries under
 ``network``; ``NetworkMeter`` gives the same dict from the rows fed block by block during a
-run (it keeps 14 floats a tick: 112 B, 67 MB for a 600 s run at 1 kHz).
+run (it keeps 18 floats a tick: 144 B, 86 MB for a 600 s run at 1 kHz).
 
 The thresholds (each an estimate, with its reason):
 
@@ -20,23 +20,46 @@ The thresholds (each an estimate, with its reason):
   after 30 s at 1 kHz in the worst case where the two ports' noise products do not cancel.
   1 mJ is also 6 % of the energy the contact scenario stores in a press (0.5 * 40 N *
   0.8 mm = 16 mJ), so an architecture that generates a press's worth of energy is caught.
-- Stability, over ``WINDOW_S`` = 1 s (the last second of the run, or of the contact's hold
-  when the run has one: after it the tool leaves the table and a contact limit cycle stops;
-  a short run's windows start after the tare): the residual of the slave force and of the
-  mapped master position about their local quadratic trend over ``DETREND_S`` = 0.2 s (a
-  Savitzky-Golay smoother: the scripted motions change over seconds, the direct loop's
-  crossover is 4.5-7 Hz, twin/study/stability.py).  The master's position, not its
-  twist: the twist is the encoder-quantised rate, 0.06-0.08 m/s RMS of noise while the
-  stylus moves (measured on the zero-delay contact run).  Stable when every logged value is
-  finite, the force residual RMS < ``FORCE_OSC_BOUND_N`` = 1 N (2.5 % of the 40 N press;
-  measured 0.24-0.48 N on stable zero-delay runs: the F/T noise, resolution and the tool's
-  inertial forces), the master position residual RMS < ``POSITION_OSC_BOUND_M`` = 0.2 mm
-  (measured 0.014-0.042 mm on those runs; a 0.3 mm oscillation has 0.2 mm RMS), the
-  position error stays below ``POSITION_ERROR_BOUND_M`` = 0.1 m (over twice the scripted
-  40 mm amplitudes: the slave no longer follows) and neither the position error RMS nor the
-  force residual RMS grew more than ``GROWTH_BOUND`` = 2x from the window before to the
-  last one while above its floor (``GROWTH_FLOOR_M`` 5 mm, ``GROWTH_FLOOR_N`` 0.2 N = 4x the
-  F/T noise std: a growth between two noise levels is no instability).
+- Stability: over two consecutive windows at the end of the run, each
+  ``max(WINDOW_S, ROUND_TRIPS x round trip)`` long (1 s, or three round trips: a loop
+  made unstable by its delay oscillates with a period of two to four round trips, so a
+  window holds about one period at least; the round trip is ``delay_ms`` plus twice the
+  mean ``jitter_ms``).  In contact the windows are the end of the hold as the slave sees
+  it (``approach + hold`` plus one way; at most half the hold each): the operator holds
+  still there, so the force should be constant and its residual is taken about a straight
+  line fitted over each window (a slow creep is no oscillation); elsewhere the scripted
+  motion changes over seconds and the residual is taken about a 0.2 s local quadratic
+  (``DETREND_S``: a Savitzky-Golay smoother).  The residuals are those of the slave's
+  force (``slave_wrench``) and of the mapped master position (not its twist: the
+  encoder-quantised rate is 0.06-0.08 m/s RMS of noise while the stylus moves).
+  The run is unstable (``stability.reasons``) when:
+
+  - ``non-finite``: a logged value is NaN or infinite;
+  - ``watchdog``: the watchdog tripped (``watchdog_trips`` given: it is not in the rows);
+  - ``ft-saturated``: a force axis of the F/T reading stayed at one value above half its
+    range (``FORCE_RANGE``, 65 N, twin/hardware/ft_sensor.py) for ``FT_FLAT_TICKS`` = 5
+    ticks: the noise (0.05 N std, 25 counts) is added before the transducer's clip, so
+    only a clipped reading repeats five times (about 1e-8 by chance);
+  - ``master-saturated``: the master's motor torques (``/master/joint_state`` effort)
+    reached the limit the renderer scales within (the drive's reachable torque,
+    ``min(stall, kt * max current)``, as twin.teleop.loop sets it) on more than
+    ``MASTER_SAT_TICKS`` = 20 ticks: the force asked of the master was out of its range
+    for longer than an impact's few ticks (measured: 1-5 ticks as tdpa leaves the table);
+  - ``position-error``: the slave strayed more than ``POSITION_ERROR_BOUND_M`` = 0.1 m
+    from the mapped master (over twice the scripted 40 mm amplitudes);
+  - ``oscillation``: the last window's force residual RMS is above
+    ``max(FORCE_OSC_FLOOR_N, FORCE_OSC_REL x |mean force|)`` (1 N: the stable zero-delay
+    contact and free-motion runs measure 0.23-0.76 N, the F/T noise, its resolution and
+    the force steps of the master's stiction; 10 % of the held force: a swing a hand
+    feels), or the master position's above ``POSITION_OSC_BOUND_M`` = 0.2 mm (stable
+    runs: 0.014-0.042 mm), and it is not decaying: no smaller than ``DECAY`` = 0.5 times
+    the window before's (a settling transient is stable: the direct loop at 500 ms rings
+    once after the press and settles within 3 s, measured with a 10 s hold);
+  - ``growth``: the position error RMS or the force residual RMS grew more than
+    ``GROWTH_BOUND`` = 2x from the window before while above its floor
+    (``GROWTH_FLOOR_M`` 5 mm; ``GROWTH_FLOOR_N`` 0.2 N = 4x the F/T noise std, or 5 % of
+    the force held, whichever is larger: a residual growing from the noise to less than
+    that, a stiction step of the master, is no runaway).
 - Transparency (contact only): the loading samples are those before the force's peak with
   the force between ``CONTACT_FORCE_N`` = 2 N (40x the F/T noise std) and 90 % of the peak
   (the hold's plateau, where neither force nor penetration moves, is left out); stiffness =
@@ -50,12 +73,18 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["network_measures", "NetworkMeter", "SETTINGS", "PASSIVE_TOL_J"]
+__all__ = ["network_measures", "NetworkMeter", "SETTINGS", "PASSIVE_TOL_J",
+           "with_watchdog"]
 
 PASSIVE_TOL_J = 1e-3
 WINDOW_S = 1.0
+ROUND_TRIPS = 3.0
 DETREND_S = 0.2
-FORCE_OSC_BOUND_N = 1.0
+FORCE_OSC_FLOOR_N = 1.0
+FORCE_OSC_REL = 0.1
+DECAY = 0.5
+FT_FLAT_TICKS = 5
+MASTER_SAT_TICKS = 20
 POSITION_OSC_BOUND_M = 2e-4
 POSITION_ERROR_BOUND_M = 0.1
 GROWTH_BOUND = 2.0
@@ -72,19 +101,42 @@ SETTINGS = ("architecture", "delay_ms", "jitter_ms", "loss", "burst", "send_peri
             "tdpa_deadband")
 
 # The compact columns kept per tick, in this order: t, master position in {B} (3), slave
-# tool position in {0} (3), master_wrench f (3), slave_wrench f (3), E.
+# tool position in {0} (3), master_wrench f (3), slave_wrench f (3), E, the F/T force
+# reading (3), then one derived: the master's torque over its limit (max over motors).
 _FIELDS = (("t", None, 0, 1), ("pm", "/master/pose", "pose.position", 3),
            ("ps", "/slave/pose", "pose.position", 3),
            ("fm", "/network", "master_wrench", 3), ("fs", "/network", "slave_wrench", 3),
-           ("E", "/network", "energy", 1))
+           ("E", "/network", "energy", 1), ("ft", "/slave/wrench", "force", 3))
+_WIDTH = sum(f[3] for f in _FIELDS) + 1
 
 
-def _columns(layout) -> np.ndarray:
+def _columns(layout) -> tuple[np.ndarray, np.ndarray]:
+    """(the compact columns' indices in a row of ``layout``, the master's motor torques')."""
     cols = []
     for _, topic, name, width in _FIELDS:
         first = 0 if topic is None else layout.column(topic, name)
         cols.extend(range(first, first + width))
-    return np.asarray(cols, dtype=np.intp)
+    tau = layout.column("/master/joint_state", "effort")
+    return np.asarray(cols, dtype=np.intp), np.arange(tau, tau + 7, dtype=np.intp)
+
+
+@lru_cache(maxsize=1)
+def master_torque_limit() -> np.ndarray:
+    """The torque (N m) each master motor can make through its drive, A1..A7: the limit
+    the renderer scales the torques within (twin.teleop.loop: ``min(stall, kt * max
+    current)`` of the default motors and drives, Table 4.2 and §4.2.3)."""
+    from twin.hardware import DriveBank, MotorBank
+
+    m, d = MotorBank.master(), DriveBank.master()
+    return np.minimum(m.stall_torque, m.kt * d.max_current)
+
+
+def _compact(rows: np.ndarray, cols: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The compact columns of ``rows`` (k, width), transposed: (_WIDTH, k)."""
+    out = np.empty((_WIDTH, len(rows)))
+    out[:-1] = rows.take(cols[0], axis=1).T
+    out[-1] = np.max(np.abs(rows.take(cols[1], axis=1)) / master_torque_limit(), axis=1)
+    return out
 
 
 def _split(cT: np.ndarray) -> dict:
@@ -93,6 +145,7 @@ def _split(cT: np.ndarray) -> dict:
     for key, _, _, width in _FIELDS:
         out[key] = cT[i] if width == 1 else cT[i:i + width]
         i += width
+    out["tau_ratio"] = cT[i]
     return out
 
 
@@ -156,18 +209,127 @@ def _lag(ps: np.ndarray, pm: np.ndarray, dt: float) -> float | None:
     return min(fine, key=cost) * dt
 
 
-def _window(t: np.ndarray, params: dict, start: float) -> tuple[slice, slice]:
-    """Sample ranges of the stability window and of the window before it (both
-    ``WINDOW_S`` long, or half of what follows ``start``): the end of the contact's hold
-    when the run reaches it, else the run's end."""
+def round_trip_s(params: dict) -> float:
+    """The mean round trip (s): ``delay_ms`` plus the mean jitter each way."""
+    return (float(params.get("delay_ms", 0.0)) + 2.0 * float(params.get("jitter_ms", 0.0))) \
+        * 1e-3
+
+
+def _window(t: np.ndarray, params: dict, start: float) -> tuple[slice, slice, bool]:
+    """Sample ranges of the stability window and of the window before it, and whether
+    they lie in the contact's hold (module docstring: each ``max(WINDOW_S, ROUND_TRIPS x
+    round trip)`` long, at most half the hold, or half of what follows ``start``): the end
+    of the hold as the slave sees it when the run reaches it, else the run's end."""
+    rt = round_trip_s(params)
+    w = max(WINDOW_S, ROUND_TRIPS * rt)
     end = float(t[-1]) - 0.5 * DETREND_S  # the detrending needs half a window after
+    held = False
     if "approach" in params and "hold" in params:
-        hold_end = float(params["approach"]) + float(params["hold"])
-        if hold_end - WINDOW_S >= float(params["approach"]) and hold_end <= end:
-            end = hold_end
-    w = max(0.0, min(WINDOW_S, 0.5 * (end - start)))
+        approach, hold = float(params["approach"]), float(params["hold"])
+        hold_end = approach + hold + 0.5 * rt
+        if hold > 0 and hold_end <= float(t[-1]):
+            end, held, w = hold_end, True, min(w, 0.5 * hold)
+            start = max(start, approach + 0.5 * rt)
+    w = max(0.0, min(w, 0.5 * (end - start)))
     i0, i1, i2 = np.searchsorted(t, [end - 2 * w, end - w, end], side="right")
-    return slice(i1, i2), slice(i0, i1)
+    return slice(i1, i2), slice(i0, i1), held
+
+
+def _line_residual(x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The residual of the columns of ``x`` (3, n) about their least-squares line in
+    ``t``."""
+    if x.shape[1] < 3:
+        return x - x.mean(axis=1, keepdims=True) if x.shape[1] else x
+    tt = t - t.mean()
+    A = np.stack([np.ones_like(tt), tt], axis=1)
+    coef, *_ = np.linalg.lstsq(A, x.T, rcond=None)
+    return x - (A @ coef).T
+
+
+def _longest_flat(ft: np.ndarray) -> int:
+    """The longest run of ticks (after the first) over which a force axis of the F/T
+    reading ``ft`` (3, n) kept one value above half the sensor's range."""
+    from twin.hardware.ft_sensor import FORCE_RANGE
+
+    if ft.shape[1] < 2:
+        return 0
+    flat = ((np.diff(ft, axis=1) == 0) & (np.abs(ft[:, 1:]) > 0.5 * FORCE_RANGE)).any(axis=0)
+    if not flat.any():
+        return 0
+    edges = np.diff(np.concatenate([[0], flat.astype(np.int8), [0]]))
+    return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max())
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else (1.0 if a == 0 else math.inf)
+
+
+def _stability(c: dict, e: np.ndarray, params: dict, k0: int, finite: bool,
+               dt: float) -> dict:
+    """The stability entries of the measures (module docstring): ``oscillation_amplitude``,
+    ``growth``, ``stable`` and ``stability`` (its window, bound, saturation counts and
+    reasons)."""
+    t, pm, fs = c["t"], c["pm_0"], c["fs"]
+    n = len(t)
+    # a short run's windows start a detrending window after the tare (the tared
+    # reading's step from zero is no oscillation)
+    last, prev, held = _window(t, params, float(t[k0]) + DETREND_S)
+    if held:
+        r_f, p_f = (_line_residual(fs[:, sl], t[sl]) for sl in (last, prev))
+        r_v = _line_residual(pm[:, last], t[last])
+    else:  # detrend only around the two windows (the smoother reaches w/2 beyond them)
+        w = max(1, int(round(DETREND_S / dt)))
+        lo, hi = max(0, prev.start - w), min(n, last.stop + w)
+        osc_f, osc_v = _detrend(fs[:, lo:hi], w), _detrend(pm[:, lo:hi], w)
+        L_ = slice(last.start - lo, last.stop - lo)
+        r_f, p_f = osc_f[:, L_], osc_f[:, prev.start - lo:prev.stop - lo]
+        r_v = osc_v[:, L_]
+    amp_f, amp_v, f_prev = _norm_rms(r_f), _norm_rms(r_v), _norm_rms(p_f)
+    f_mean = float(np.linalg.norm(fs[:, last].mean(axis=1))) if last.stop > last.start \
+        else float("nan")
+    bound = max(FORCE_OSC_FLOOR_N, FORCE_OSC_REL * f_mean) if math.isfinite(f_mean) \
+        else FORCE_OSC_FLOOR_N
+    err_last, err_prev = _norm_rms(e[:, last]), _norm_rms(e[:, prev])
+    g_e, g_f = _ratio(err_last, err_prev), _ratio(amp_f, f_prev)
+    e_last = e[:, last]
+    e_max = float(np.sqrt(np.max(np.einsum("ij,ij->j", e_last, e_last)))) \
+        if e_last.shape[1] else float("nan")
+    flat = _longest_flat(c["ft"][:, k0:])
+    sat = int(np.count_nonzero(c["tau_ratio"] >= 1.0 - 1e-9))
+    decaying = amp_f < DECAY * f_prev
+    growth_floor = max(GROWTH_FLOOR_N, 0.5 * FORCE_OSC_REL * f_mean) \
+        if math.isfinite(f_mean) else GROWTH_FLOOR_N
+    checks = (("non-finite", not finite),
+              ("ft-saturated", flat >= FT_FLAT_TICKS),
+              ("master-saturated", sat > MASTER_SAT_TICKS),
+              ("position-error", not e_max < POSITION_ERROR_BOUND_M),
+              ("oscillation", not decaying and (not amp_f < bound
+                                                or not amp_v < POSITION_OSC_BOUND_M)),
+              ("growth", (g_e > GROWTH_BOUND and err_last > GROWTH_FLOOR_M)
+               or (g_f > GROWTH_BOUND and amp_f > growth_floor)))
+    reasons = [name for name, bad in checks if bad]
+    return {"oscillation_amplitude": {"force_N": amp_f, "master_position_m": amp_v},
+            "growth": {"position_error": g_e, "force_oscillation": g_f},
+            "stable": not reasons,
+            "stability": {"window_s": float(t[last.stop - 1] - t[last.start])
+                          if last.stop > last.start else 0.0, "in_hold": held,
+                          "force_mean_N": f_mean, "force_bound_N": bound,
+                          "force_residual_before_N": f_prev,
+                          "ft_flat_ticks": flat, "master_saturated_ticks": sat,
+                          "reasons": reasons}}
+
+
+def with_watchdog(measures: dict, watchdog_trips: int) -> dict:
+    """``measures`` (the ``network`` dict) with the run's watchdog trips (the summary's
+    ``watchdog_trips``: not in the rows); a trip makes the run unstable."""
+    out = dict(measures)
+    st = dict(out.get("stability") or {})
+    st["watchdog_trips"] = int(watchdog_trips)
+    if watchdog_trips and "watchdog" not in st.get("reasons", []):
+        st["reasons"] = list(st.get("reasons", [])) + ["watchdog"]
+        out["stable"] = False
+    out["stability"] = st
+    return out
 
 
 def _stiffness(force: np.ndarray, penetration: np.ndarray) -> float | None:
@@ -204,6 +366,7 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
                force_error_rms_N=nan, oscillation_amplitude={"force_N": nan,
                                                              "master_position_m": nan},
                growth={"position_error": nan, "force_oscillation": nan}, stable=False,
+               stability={"reasons": ["no rows"]},
                transparency=None, stiffness_perceived_N_m=None,
                stiffness_environment_N_m=None, passive_tol_J=PASSIVE_TOL_J)
     if n < 2:
@@ -224,37 +387,25 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
     k0 = int(tared.argmax()) if tared.any() else 0
     if tared.any():
         res["force_error_rms_N"] = _norm_rms(fm[:, k0:] - fs[:, k0:])
-    # a short run's windows start a detrending window after the tare (the step of the
-    # force from zero to the tared reading is no oscillation)
-    last, prev = _window(t, params, float(t[k0]) + DETREND_S)
-    # detrend only around the two windows (the moving average reaches w/2 beyond them)
-    w = max(1, int(round(DETREND_S / dt)))
-    lo, hi = max(0, prev.start - w), min(n, last.stop + w)
-    osc_f = _detrend(fs[:, lo:hi], w)
-    osc_v = _detrend(pm[:, lo:hi], w)
-    L_, P_ = slice(last.start - lo, last.stop - lo), slice(prev.start - lo, prev.stop - lo)
-    amp_f, amp_v = _norm_rms(osc_f[:, L_]), _norm_rms(osc_v[:, L_])
-    res["oscillation_amplitude"] = {"force_N": amp_f, "master_position_m": amp_v}
-    err_last, err_prev = _norm_rms(e[:, last]), _norm_rms(e[:, prev])
-    f_prev = _norm_rms(osc_f[:, P_])
-    g_e = err_last / err_prev if err_prev > 0 else (1.0 if err_last == 0 else math.inf)
-    g_f = amp_f / f_prev if f_prev > 0 else (1.0 if amp_f == 0 else math.inf)
-    res["growth"] = {"position_error": g_e, "force_oscillation": g_f}
-    grows = ((g_e > GROWTH_BOUND and err_last > GROWTH_FLOOR_M)
-             or (g_f > GROWTH_BOUND and amp_f > GROWTH_FLOOR_N))
-    e_last = e[:, last]
-    e_max = float(np.sqrt(np.max(np.einsum("ij,ij->j", e_last, e_last)))) \
-        if e_last.shape[1] else nan
-    res["stable"] = bool(finite and amp_f < FORCE_OSC_BOUND_N and amp_v < POSITION_OSC_BOUND_M
-                         and e_max < POSITION_ERROR_BOUND_M and not grows)
+    c["pm_0"] = pm
+    res.update(_stability(c, e, params, k0, finite, dt))
     if _is_contact(params, scenario) and finite:
         # along +z0 (the table's normal): displayed force = -master_wrench_z against the
-        # master's penetration, sensed force = -slave_wrench_z against the slave's
-        k_p = _stiffness(-fm[2], -(pm[2] - pm[2, 0]))
-        k_e = _stiffness(-fs[2], -(ps[2] - ps[2, 0]))
-        res["stiffness_perceived_N_m"], res["stiffness_environment_N_m"] = k_p, k_e
-        if k_p is not None and k_e is not None and k_e != 0:
-            res["transparency"] = k_p / k_e
+        # master's penetration, sensed force = -slave_wrench_z against the slave's; over
+        # the contact only: from the first to the last sensed force above CONTACT_FORCE_N
+        # at the slave, and that span one way later at the master (where the force
+        # arrives); outside it the master feels no contact (wave drag, noise)
+        on = np.flatnonzero(-fs[2] > CONTACT_FORCE_N)
+        if len(on):
+            one_way = (0.5 * float(params.get("delay_ms", 0.0))
+                       + float(params.get("jitter_ms", 0.0))) * 1e-3
+            a, b = np.searchsorted(t, [t[on[0]] + one_way, t[on[-1]] + one_way])
+            ws, wm = slice(on[0], on[-1] + 1), slice(a, b + 1)
+            k_p = _stiffness(-fm[2, wm], -(pm[2, wm] - pm[2, 0]))
+            k_e = _stiffness(-fs[2, ws], -(ps[2, ws] - ps[2, 0]))
+            res["stiffness_perceived_N_m"], res["stiffness_environment_N_m"] = k_p, k_e
+            if k_p is not None and k_e is not None and k_e != 0:
+                res["transparency"] = k_p / k_e
     out.update(res)
     return _json_ready(out)
 
@@ -283,30 +434,34 @@ def network_measures(rows: np.ndarray, layout, params: dict,
         The settings of ``SETTINGS`` present in ``params``, and ``energy_min_J`` (J),
         ``passive``, ``passive_tol_J``, ``position_rms_m`` (m), ``position_lag_s`` (s),
         ``force_error_rms_N`` (N, after the tare), ``oscillation_amplitude``
-        (``force_N``, ``master_speed_m_s``: residual RMS over the stability window),
+        (``force_N``, ``master_position_m``: residual RMS over the stability window),
         ``growth`` (last window over the one before: ``position_error``,
-        ``force_oscillation``), ``stable``, ``transparency`` (None outside contact),
+        ``force_oscillation``), ``stable``, ``stability`` (``window_s``, ``in_hold``,
+        ``force_mean_N``, ``force_bound_N``, ``force_residual_before_N``,
+        ``ft_flat_ticks``, ``master_saturated_ticks``, ``reasons``: the failed checks,
+        empty when stable), ``transparency`` (None outside contact),
         ``stiffness_perceived_N_m``, ``stiffness_environment_N_m`` (N/m).  Undefined
         values are None.
     """
     rows = np.asarray(rows, dtype=float)
-    c = rows.take(_columns(layout), axis=1)
-    return _measures(np.ascontiguousarray(c.T), params, scenario)
+    return _measures(_compact(rows, _columns(layout)), params, scenario)
 
 
 class NetworkMeter:
     """``network_measures`` of the rows fed block by block during a run.
 
-    ``update(rows)`` copies the 14 columns the measures need into a buffer of its own (the
-    loop reuses its row buffer), transposed as the measures read them, doubling it when
-    full; ``summary()`` returns what ``network_measures`` returns over every row fed.
+    ``update(rows)`` copies the 17 columns the measures need (and the master's torque
+    ratio) into a buffer of its own (the loop reuses its row buffer), transposed as the
+    measures read them, doubling it when full; ``summary()`` returns what
+    ``network_measures`` returns over every row fed (``with_watchdog`` applied when given
+    the run's watchdog trips).
     """
 
     def __init__(self, layout, params: dict, scenario: str | None = None,
                  capacity: int = 8192) -> None:
         self._cols = _columns(layout)
         self._params, self._scenario = params, scenario
-        self._buf = np.empty((len(self._cols), max(1, int(capacity))))
+        self._buf = np.empty((_WIDTH, max(1, int(capacity))))
         self._n = 0
 
     def update(self, rows: np.ndarray) -> None:
@@ -316,8 +471,9 @@ class NetworkMeter:
             grown = np.empty((self._buf.shape[0], max(2 * self._buf.shape[1], self._n + k)))
             grown[:, :self._n] = self._buf[:, :self._n]
             self._buf = grown
-        self._buf[:, self._n:self._n + k] = rows.take(self._cols, axis=1).T
+        self._buf[:, self._n:self._n + k] = _compact(rows, self._cols)
         self._n += k
 
-    def summary(self) -> dict:
-        return _measures(self._buf[:, :self._n], self._params, self._scenario)
+    def summary(self, watchdog_trips: int | None = None) -> dict:
+        m = _measures(self._buf[:, :self._n], self._params, self._scenario)
+        return m if watchdog_trips is None else with_watchdog(m, watchdog_trips)
