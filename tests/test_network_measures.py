@@ -152,6 +152,9 @@ def test_spring_contact_stiffnesses_and_transparency():
     assert m["stiffness_perceived_N_m"] == pytest.approx(k_series, rel=1e-6)
     assert m["transparency"] == pytest.approx(K_PD / (K_PD + K_ENV), rel=1e-6)
     assert m["force_error_rms_N"] == 0.0
+    # held in [2, 3] s on the plateau: the secant stiffnesses of the same two springs
+    assert m["stiffness_held_environment_N_m"] == pytest.approx(K_ENV, rel=1e-9)
+    assert m["stiffness_held_perceived_N_m"] == pytest.approx(k_series, rel=1e-9)
     # outside contact there is no transparency
     free = network_measures(r, L, {"architecture": "wave"}, scenario="free-motion")
     assert free["transparency"] is None and free["stiffness_perceived_N_m"] is None
@@ -302,3 +305,17 @@ def test_a_watchdog_trip_is_unstable():
     meter = NetworkMeter(L, params)
     meter.update(r)
     assert meter.summary(watchdog_trips=3) == with_watchdog(m, 3)
+
+
+def test_direct_at_a_tenth_force_scale_and_100_ms_is_unstable(tmp_path):
+    """The reference unstable run: contact, direct, force_scale 0.1, 100 ms round trip:
+    the force grows into the F/T's range (the reading clips) and the watchdog trips."""
+    from twin import scenarios
+    from twin.teleop.run import RowsSink, run_scenario
+
+    params = scenarios.parameters("contact", ["force_scale=0.1", "delay_ms=100"])
+    s = run_scenario("contact", params, tmp_path, progress=False, sink=RowsSink())
+    net = with_watchdog(s["network"], s["watchdog_trips"])
+    assert net["stable"] is False
+    assert "ft-saturated" in net["stability"]["reasons"]
+    assert net["passive"] is False  # the delayed direct loop generates energy

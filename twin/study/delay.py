@@ -44,7 +44,8 @@ CELL_KEYS = ("scenario", "architecture", "delay_ms", "loss", "jitter_ms")
 #: The network measures every row has (twin.study.measures), None when the cell failed.
 MEASURE_KEYS = ("stable", "passive", "energy_min_J", "position_rms_m", "position_lag_s",
                 "force_error_rms_N", "oscillation_amplitude", "transparency",
-                "stiffness_perceived_N_m", "stiffness_environment_N_m")
+                "stiffness_perceived_N_m", "stiffness_environment_N_m", "transparency_held",
+                "stiffness_held_perceived_N_m", "stiffness_held_environment_N_m")
 MAX_WORKERS = 64
 DEFAULT_OUT = "renders/study/delay"
 
@@ -242,9 +243,9 @@ def markdown(rows: list[dict], margin: dict | None = None, wall_s: float | None 
                          f"{_fmt(u['first_not_passive_ms'])} |")
     head = ("| architecture | delay (ms) | loss | jitter (ms) | stable | passive | "
             "E min (mJ) | position RMS (mm) | lag (ms) | force error RMS (N) | "
-            "force osc. (N) | transparency |")
+            "force osc. (N) | transparency (loading) | transparency (held) |")
     for s in scen:
-        lines += ["", f"### {s}", "", head, "|" + "---|" * 12]
+        lines += ["", f"### {s}", "", head, "|" + "---|" * 13]
         for r in rows:
             if r["scenario"] != s:
                 continue
@@ -258,7 +259,8 @@ def markdown(rows: list[dict], margin: dict | None = None, wall_s: float | None 
                 f"{r['jitter_ms']:g} | {stable} | {_fmt(r['passive'])} | "
                 f"{_fmt(r['energy_min_J'], 1e3)} | {_fmt(r['position_rms_m'], 1e3)} | "
                 f"{_fmt(r['position_lag_s'], 1e3)} | {_fmt(r['force_error_rms_N'])} | "
-                f"{_fmt(osc)} | {_fmt(r['transparency'])} |")
+                f"{_fmt(osc)} | {_fmt(r['transparency'])} | "
+                f"{_fmt(r.get('transparency_held'))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -267,7 +269,8 @@ def markdown(rows: list[dict], margin: dict | None = None, wall_s: float | None 
 PANELS = (("energy_min_J", "E min (mJ)", 1e3, False),
           ("position_rms_m", "position RMS (mm)", 1e3, True),
           ("force_error_rms_N", "force error RMS (N)", 1.0, True),
-          ("transparency", "transparency", 1.0, False))
+          ("transparency", "transparency (loading slopes)", 1.0, False),
+          ("transparency_held", "transparency (held)", 1.0, False))
 
 
 def figure(rows: list[dict], architecture: str):

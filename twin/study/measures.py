@@ -60,6 +60,13 @@ The thresholds (each an estimate, with its reason):
     (``GROWTH_FLOOR_M`` 5 mm; ``GROWTH_FLOOR_N`` 0.2 N = 4x the F/T noise std, or 5 % of
     the force held, whichever is larger: a residual growing from the noise to less than
     that, a stiction step of the master, is no runaway).
+- Held transparency (contact only; ``transparency_held``): the secant stiffnesses from
+  the contact's first sample (force above ``CONTACT_FORCE_N``) to the mean over the
+  stability window at the end of the hold, at the slave (sensed force against the tool's
+  penetration) and at the master (the displayed force one way later against the master's
+  penetration from where it was one way earlier); robust to the delay, which makes the
+  loading slope below meaningless (the force arrives after the master has moved: the
+  slope is negative or huge) and to the wave's drag noise.
 - Transparency (contact only): the loading samples are those before the force's peak with
   the force between ``CONTACT_FORCE_N`` = 2 N (40x the F/T noise std) and 90 % of the peak
   (the hold's plateau, where neither force nor penetration moves, is left out); stiffness =
@@ -348,6 +355,17 @@ def _stiffness(force: np.ndarray, penetration: np.ndarray) -> float | None:
     return float(np.polyfit(x[sel], f[sel], 1)[0])
 
 
+def _secant(force: np.ndarray, penetration: np.ndarray, f0: float, x0: float
+            ) -> float | None:
+    """The secant stiffness (N/m) from the contact's first sample (force ``f0`` N at
+    penetration ``x0`` m) to the mean of ``force`` over the mean of ``penetration``
+    (both along the table's inward normal); None when it did not penetrate further."""
+    if not len(force):
+        return None
+    dx = float(np.mean(penetration)) - float(x0)
+    return (float(np.mean(force)) - float(f0)) / dx if dx > 0 else None
+
+
 def _is_contact(params: dict, scenario: str | None) -> bool:
     return scenario == "contact" if scenario is not None else "press_depth" in params
 
@@ -368,7 +386,9 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
                growth={"position_error": nan, "force_oscillation": nan}, stable=False,
                stability={"reasons": ["no rows"]},
                transparency=None, stiffness_perceived_N_m=None,
-               stiffness_environment_N_m=None, passive_tol_J=PASSIVE_TOL_J)
+               stiffness_environment_N_m=None, transparency_held=None,
+               stiffness_held_perceived_N_m=None, stiffness_held_environment_N_m=None,
+               passive_tol_J=PASSIVE_TOL_J)
     if n < 2:
         out.update(res)
         return _json_ready(out)
@@ -406,6 +426,23 @@ def _measures(cT: np.ndarray, params: dict, scenario: str | None) -> dict:
             res["stiffness_perceived_N_m"], res["stiffness_environment_N_m"] = k_p, k_e
             if k_p is not None and k_e is not None and k_e != 0:
                 res["transparency"] = k_p / k_e
+            # the held (secant) stiffness: from the first sample of the contact (force
+            # above CONTACT_FORCE_N at the slave; at the master one way later, where the
+            # force arrives, against the master's position one way earlier, the motion
+            # that made it) to the mean over the stability window at the end of the hold
+            if res["stability"].get("in_hold"):
+                i0, i1 = np.searchsorted(t, [t[on[0]] - one_way, t[on[0]] + one_way])
+                last = _window(t, params, float(t[k0]) + DETREND_S)[0]
+                a2, b2 = np.searchsorted(t, [t[last.start] + one_way,
+                                             t[last.stop - 1] + one_way])
+                held_m = slice(a2, max(a2 + 1, b2))
+                k_hs = _secant(-fs[2, last], -ps[2, last], -fs[2, on[0]], -ps[2, on[0]])
+                k_hm = _secant(-fm[2, held_m], -pm[2, held_m], -fm[2, min(i1, n - 1)],
+                               -pm[2, i0])
+                res["stiffness_held_perceived_N_m"] = k_hm
+                res["stiffness_held_environment_N_m"] = k_hs
+                if k_hm is not None and k_hs:
+                    res["transparency_held"] = k_hm / k_hs
     out.update(res)
     return _json_ready(out)
 
@@ -440,8 +477,9 @@ def network_measures(rows: np.ndarray, layout, params: dict,
         ``force_mean_N``, ``force_bound_N``, ``force_residual_before_N``,
         ``ft_flat_ticks``, ``master_saturated_ticks``, ``reasons``: the failed checks,
         empty when stable), ``transparency`` (None outside contact),
-        ``stiffness_perceived_N_m``, ``stiffness_environment_N_m`` (N/m).  Undefined
-        values are None.
+        ``stiffness_perceived_N_m``, ``stiffness_environment_N_m`` (N/m), and the held
+        ones: ``transparency_held``, ``stiffness_held_perceived_N_m``,
+        ``stiffness_held_environment_N_m``.  Undefined values are None.
     """
     rows = np.asarray(rows, dtype=float)
     return _measures(_compact(rows, _columns(layout)), params, scenario)
