@@ -236,10 +236,10 @@ def held_press(force, *, delay_ms=0.0, noise=0.05, seed=1):
 
 
 def test_a_steady_press_with_a_step_is_stable():
-    # 22 N, stepping to 26.5 N in the middle of the last window (a stiction step of the
-    # master): its residual about one line is over the old 1 N bound, under 10 % of the
-    # force
-    _, r, params = held_press(lambda t: np.where(t < 4.55, 22.0, 26.5), delay_ms=100)
+    # 22 N, stepping to 28 N in the middle of the last window (a stiction step of the
+    # master): its residual about one line is over the old 1 N bound and has grown from
+    # the noise, but is no oscillation
+    _, r, params = held_press(lambda t: np.where(t < 4.55, 22.0, 28.0), delay_ms=100)
     m = network_measures(r, L, params)
     osc = m["oscillation_amplitude"]["force_N"]
     assert FORCE_OSC_FLOOR_N < osc < FORCE_OSC_REL * 22.0
@@ -287,7 +287,7 @@ def test_the_master_at_its_torque_limit_is_unstable():
     _, r, params = held_press(lambda t: np.full_like(t, 20.0))
     c = col("/master/joint_state", "effort")
     lim = master_torque_limit()
-    r[4000:4010, c:c + 7] = lim  # an impact's ten ticks: allowed
+    r[4000:4040:2, c:c + 7] = lim  # an impact's pulses: allowed
     assert network_measures(r, L, params)["stable"] is True
     r[4000:4100, c + 1] = -lim[1]  # a tenth of a second at the limit
     m = network_measures(r, L, params)

@@ -41,25 +41,29 @@ The thresholds (each an estimate, with its reason):
     ticks: the noise (0.05 N std, 25 counts) is added before the transducer's clip, so
     only a clipped reading repeats five times (about 1e-8 by chance);
   - ``master-saturated``: the master's motor torques (``/master/joint_state`` effort)
-    reached the limit the renderer scales within (the drive's reachable torque,
-    ``min(stall, kt * max current)``, as twin.teleop.loop sets it) on more than
-    ``MASTER_SAT_TICKS`` = 20 ticks: the force asked of the master was out of its range
-    for longer than an impact's few ticks (measured: 1-5 ticks as tdpa leaves the table);
+    stayed at the limit the renderer scales within (the drive's reachable torque,
+    ``min(stall, kt * max current)``, as twin.teleop.loop sets it) for more than
+    ``MASTER_SAT_TICKS`` = 50 consecutive ticks: the force asked of the master was out of
+    its range for longer than an impact or a passivity controller's pulse (measured: runs
+    of 1-31 ticks; the wave's free-motion drag at 50 ms holds it there for 22 s);
   - ``position-error``: the slave strayed more than ``POSITION_ERROR_BOUND_M`` = 0.1 m
     from the mapped master (over twice the scripted 40 mm amplitudes);
   - ``oscillation``: the last window's force residual RMS is above
     ``max(FORCE_OSC_FLOOR_N, FORCE_OSC_REL x |mean force|)`` (1 N: the stable zero-delay
     contact and free-motion runs measure 0.23-0.76 N, the F/T noise, its resolution and
-    the force steps of the master's stiction; 10 % of the held force: a swing a hand
-    feels), or the master position's above ``POSITION_OSC_BOUND_M`` = 0.2 mm (stable
-    runs: 0.014-0.042 mm), and it is not decaying: no smaller than ``DECAY`` = 0.5 times
-    the window before's (a settling transient is stable: the direct loop at 500 ms rings
-    once after the press and settles within 3 s, measured with a 10 s hold);
-  - ``growth``: the position error RMS or the force residual RMS grew more than
-    ``GROWTH_BOUND`` = 2x from the window before while above its floor
-    (``GROWTH_FLOOR_M`` 5 mm; ``GROWTH_FLOOR_N`` 0.2 N = 4x the F/T noise std, or 5 % of
-    the force held, whichever is larger: a residual growing from the noise to less than
-    that, a stiction step of the master, is no runaway).
+    the force steps of the master's stiction; 15 % of the held force: above the residual
+    of those steps about a line, measured up to 10 % (tdpa with jitter: 4-5 N steps on
+    12 N), below the sustained swings, 40 % and more), or the master position's above
+    ``POSITION_OSC_BOUND_M`` = 0.2 mm (stable runs: 0.014-0.042 mm), and it is not
+    decaying: no smaller than ``DECAY`` = 0.5 times the window before's (a settling
+    transient is stable: the direct loop at 500 ms rings once after the press and
+    settles within 3 s, measured with a 10 s hold);
+  - ``growth``: the position error RMS or (outside the hold) the force residual RMS grew
+    more than ``GROWTH_BOUND`` = 2x from the window before while above its floor
+    (``GROWTH_FLOOR_M`` 5 mm, ``GROWTH_FLOOR_N`` 0.2 N = 4x the F/T noise std).  In the
+    hold a stiction step of the master, in the last window only, grows the residual about
+    a line from the noise without any runaway; a growing oscillation there is caught by
+    the bound above.
 - Held transparency (contact only; ``transparency_held``): the secant stiffnesses from
   the contact's first sample (force above ``CONTACT_FORCE_N``) to the mean over the
   stability window at the end of the hold, at the slave (sensed force against the tool's
@@ -88,10 +92,10 @@ WINDOW_S = 1.0
 ROUND_TRIPS = 3.0
 DETREND_S = 0.2
 FORCE_OSC_FLOOR_N = 1.0
-FORCE_OSC_REL = 0.1
+FORCE_OSC_REL = 0.15
 DECAY = 0.5
 FT_FLAT_TICKS = 5
-MASTER_SAT_TICKS = 20
+MASTER_SAT_TICKS = 50
 POSITION_OSC_BOUND_M = 2e-4
 POSITION_ERROR_BOUND_M = 0.1
 GROWTH_BOUND = 2.0
@@ -260,10 +264,15 @@ def _longest_flat(ft: np.ndarray) -> int:
 
     if ft.shape[1] < 2:
         return 0
-    flat = ((np.diff(ft, axis=1) == 0) & (np.abs(ft[:, 1:]) > 0.5 * FORCE_RANGE)).any(axis=0)
-    if not flat.any():
+    return _longest_run(((np.diff(ft, axis=1) == 0)
+                         & (np.abs(ft[:, 1:]) > 0.5 * FORCE_RANGE)).any(axis=0))
+
+
+def _longest_run(flag: np.ndarray) -> int:
+    """The longest run of consecutive True in ``flag``."""
+    if not flag.any():
         return 0
-    edges = np.diff(np.concatenate([[0], flat.astype(np.int8), [0]]))
+    edges = np.diff(np.concatenate([[0], flag.astype(np.int8), [0]]))
     return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max())
 
 
@@ -302,10 +311,8 @@ def _stability(c: dict, e: np.ndarray, params: dict, k0: int, finite: bool,
     e_max = float(np.sqrt(np.max(np.einsum("ij,ij->j", e_last, e_last)))) \
         if e_last.shape[1] else float("nan")
     flat = _longest_flat(c["ft"][:, k0:])
-    sat = int(np.count_nonzero(c["tau_ratio"] >= 1.0 - 1e-9))
+    sat = _longest_run(c["tau_ratio"] >= 1.0 - 1e-9)
     decaying = amp_f < DECAY * f_prev
-    growth_floor = max(GROWTH_FLOOR_N, 0.5 * FORCE_OSC_REL * f_mean) \
-        if math.isfinite(f_mean) else GROWTH_FLOOR_N
     checks = (("non-finite", not finite),
               ("ft-saturated", flat >= FT_FLAT_TICKS),
               ("master-saturated", sat > MASTER_SAT_TICKS),
@@ -313,7 +320,7 @@ def _stability(c: dict, e: np.ndarray, params: dict, k0: int, finite: bool,
               ("oscillation", not decaying and (not amp_f < bound
                                                 or not amp_v < POSITION_OSC_BOUND_M)),
               ("growth", (g_e > GROWTH_BOUND and err_last > GROWTH_FLOOR_M)
-               or (g_f > GROWTH_BOUND and amp_f > growth_floor)))
+               or (not held and g_f > GROWTH_BOUND and amp_f > GROWTH_FLOOR_N)))
     reasons = [name for name, bad in checks if bad]
     return {"oscillation_amplitude": {"force_N": amp_f, "master_position_m": amp_v},
             "growth": {"position_error": g_e, "force_oscillation": g_f},
