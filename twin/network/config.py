@@ -30,10 +30,13 @@ from .channel import Link, schedule
 #:   reflections between mismatched impedances ring.
 #: * ``drift_gain`` (1/s): 1/s, an ESTIMATE: the drift decays in ~1 s, slower than the
 #:   operator's motion so that it does not fight the waves.
-#: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 10 Hz,
-#:   above the operator's motion; the wave multiplies the velocity by b, and one count of an
-#:   encoder in one tick is ~0.24 m/s.  direct and tdpa use the exact rate of the quantized
-#:   pose, so that their master port's energy is exactly F . dx.
+#: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 50 Hz.
+#:   The wave multiplies the velocity by b, and one count of an encoder in one tick is
+#:   ~0.24 m/s, so it must be filtered; but the filtered damper b*xd lags the stylus, and a
+#:   lagging damper puts energy into the device above its corner: at 10 Hz the master
+#:   oscillated at its torque limits in free motion at 50 ms round trip (measured), at 50 Hz
+#:   it does not.  direct and tdpa use the exact rate of the quantized pose, so that their
+#:   master port's energy is exactly F . dx.
 #: * ``tdpa_deadband`` (N): 1 N, an ESTIMATE: 20 times the F/T sensor's noise (0.05 N,
 #:   LoopConfig.ft_noise) and above the tool's inertial forces in free motion.
 #: * ``char_length`` (m): 0.1 m, an ESTIMATE (the tool's size): weighs rotation against
@@ -47,7 +50,7 @@ class NetworkConfig:
     wave_b_rot: float = 0.1
     wave_filter_hz: float = 20.0
     drift_gain: float = 1.0
-    velocity_filter_hz: float = 10.0
+    velocity_filter_hz: float = 50.0
     tdpa_deadband: float = 1.0
     char_length: float = 0.1
 

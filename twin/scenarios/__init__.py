@@ -60,7 +60,7 @@ def _network() -> dict[str, Param]:
                             doc="wave impedance, rotation (N m s/rad)"),
         "wave_filter_hz": Param(float, 0.0, 500.0, default=20.0,
                                 doc="low-pass of the received wave (Hz; 0: none)"),
-        "velocity_filter_hz": Param(float, 0.0, 500.0, default=10.0,
+        "velocity_filter_hz": Param(float, 0.0, 500.0, default=50.0,
                                     doc="wave: low-pass of the master's velocity (Hz; 0: none)"),
         "drift_gain": Param(float, 0.0, 100.0, default=1.0,
                             doc="position drift correction (1/s), wave and tdpa"),

@@ -217,7 +217,7 @@ def _network(loop: TeleopLoop, meter) -> dict:
     measures of twin.study.measures (docs/network.md)."""
     out = loop.cfg.network.settings()
     try:
-        out.update(meter.summary())
+        out.update(meter.summary(watchdog_trips=loop.stats["watchdog_trips"]))
     except Exception as e:  # a summary also when a measure cannot be made of what ran
         out["error"] = f"{type(e).__name__}: {e}"
     return out
