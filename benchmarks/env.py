@@ -7,8 +7,8 @@ interleaved, each figure the median of ``--repeats``):
   second.  Goal (issue 15): >= 5,000 steps/s (5x real time at 1 ms a step).
 - a free-motion run (``TeleopLoop.run``, no log) with a numba-compiled slave controller
   against the same run with the built-in controllers: ticks per second and their ratio.
-  Goal: within 20 % (ratio >= 0.8).  A numba controller is called from Python between the
-  tick's two compiled halves (docs/teleop.md, "Your controller"), so expect far less.
+  Goal: within 20 % (ratio >= 0.8).  A numba controller runs inside the compiled block of
+  ticks, called by address (docs/teleop.md, "Your controller").
 
 The action and the compiled controller both return one constant vector: the built-in
 slave's torques on the first tick (its gravity feed-forward at the ready pose), so that
@@ -103,8 +103,8 @@ def main() -> None:
           f"(TeleopEnv.step: {med['env'] / med['builtin']:.2f} of it)")
     print(f"  loop, numba-compiled slave controller  : {med['numba']:8.0f} ticks/s")
     print(f"  compiled / built-in                    : {ratio:8.2f}          goal >= "
-          f"{GOAL_RATIO:.2f}   {'met' if ratio >= GOAL_RATIO else 'NOT met'} (called from "
-          "Python between the tick's halves)")
+          f"{GOAL_RATIO:.2f}   {'met' if ratio >= GOAL_RATIO else 'NOT met'} (inside the "
+          "compiled block)")
     print(f"  watchdog trips (env, built-in, numba)  : {trips['env']}, {trips['builtin']}, "
           f"{trips['numba']}")
 

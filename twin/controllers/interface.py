@@ -29,9 +29,11 @@ and returns joint torques::
 
 The arrays passed are the controller's own copies.  ``NAME`` of a spec ``PKG.MOD:NAME`` is
 a class (instantiated once, with no arguments; its ``step`` method, else ``__call__``, is
-called every tick) or a function (numba-compiled or not) with the signature above.  Both
-run at Python speed, called from Python between the two compiled halves of the tick
-(``twin.teleop.kernel.tick_open`` / ``tick_close``).  What a controller returns is checked
+called every tick) or a function (numba-compiled or not) with the signature above.  A
+class or a plain function runs at Python speed, called from Python between the two compiled
+halves of the tick (``twin.teleop.kernel.tick_open`` / ``tick_close``); when every
+controller of a run is a numba-compiled function, they run inside the compiled block of
+ticks instead (``twin.controllers.compiled``).  What a controller returns is checked
 here (shape, finite); the loop's safety layer treats a raise or a bad value as no command
 (docs/teleop.md, "Your controller").
 """

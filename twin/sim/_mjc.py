@@ -67,6 +67,36 @@ def ccall(typingctx, fnaddr, args):
     return types.void(fnaddr, args), codegen
 
 
+@intrinsic
+def ccall_i64(typingctx, fnaddr, args):
+    """:func:`ccall` of a C function that returns a 64-bit integer, returned."""
+    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
+        return None
+    argtys = tuple(args)
+    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
+        return None
+
+    def codegen(context, builder, signature, llargs):
+        addr, tup = llargs
+        vals, lltys = [], []
+        for i, t in enumerate(argtys):
+            v = builder.extract_value(tup, i)
+            if isinstance(t, types.Float):
+                if t.bitwidth != 64:
+                    v = builder.fpext(v, ir.DoubleType())
+                lltys.append(ir.DoubleType())
+            else:
+                if t.bitwidth < 64:
+                    ext = builder.sext if t.signed else builder.zext
+                    v = ext(v, ir.IntType(64))
+                lltys.append(ir.IntType(64))
+            vals.append(v)
+        fnty = ir.FunctionType(ir.IntType(64), lltys)
+        return builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
+
+    return types.int64(fnaddr, args), codegen
+
+
 if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through ctypes
 
     def ccall(fnaddr, args):  # noqa: F811
@@ -74,6 +104,12 @@ if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through cty
         types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
         fn = ctypes.CFUNCTYPE(None, *types_)(int(fnaddr))
         fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
+
+    def ccall_i64(fnaddr, args):  # noqa: F811
+        """Plain-Python ``ccall_i64``."""
+        types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
+        fn = ctypes.CFUNCTYPE(ctypes.c_int64, *types_)(int(fnaddr))
+        return fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
 
 
 def library_path() -> str:

@@ -58,7 +58,7 @@ from twin.network.sides import (
     slave_port,
     slave_sense,
 )
-from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall
+from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall, ccall_i64
 from twin.sim.gravity import master_gravity, slave_gravity
 from twin.sim.operator import operator_apply
 
@@ -79,7 +79,8 @@ LS_RETARE = 40  # an F/T fault hit the tare window: tare again once it is over
 LS_JUMP_AGE = 41  # 7: ticks a latched jump has been consistent with the other counts
 LS_FT_WAS_TARED = 48  # the last tick's F/T sample was read under a finished tare
 LS_LAST_FT_TARED = 49  # the last real sample (LS_LAST_FT, what a dropout repeats) was tared
-LS_SIZE = 50
+LS_USER_FAILING = 50  # 2: the compiled controller of [master, slave] gave no command last tick
+LS_SIZE = 52
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -104,6 +105,8 @@ EV_FAULT_DETECTED = 12  # a: fault kind (FAULT_*), b: channel (-1: none or all)
 EV_WATCHDOG_FAULT = 13  # the watchdog tripped on a detected fault
 EV_RESIDUAL = 14  # the master's counts disagree (closure residual over its limit): rejected
 EV_FT_TARED = 15  # the first sample read under a new tare offset (a: the window's samples)
+EV_CONTROLLER_FAILED = 16  # a compiled controller gave no command (a: 0 master, 1 slave; b: status)
+EV_CONTROLLER_OK = 17  # it commands again (a: side)
 
 # -- faults: the kinds injected (rows of ``flt``) are also the kinds detected ---------------------
 FAULT_FT_NAN = 1  # the F/T sensor's raw sample is NaN
@@ -811,7 +814,14 @@ def tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, nois
     the built-in commands, which :func:`tick_close` applies unless Python replaced them.
     With a controller of the slave's own, the built-in slave keeps tracking the same pose
     command: its torques are the hold the safety layer falls back on."""
-    sc = scratch()
+    _open(scratch(), fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev,
+          flt, tk, xio, net)
+
+
+@njit
+def _open(sc, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt, tk,
+          xio, net):
+    """:func:`tick_open` with the block's scratch ``sc``."""
     ccall(fn[F_STEP1], (m_addr, d_addr))
     t = ls[LS_TIME]
     tick = int(ls[LS_TICK])
@@ -835,7 +845,14 @@ def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, 
                tk, xio, net):
     """Guard, actuate, record (row ``k`` of ``rows``, tick ``k`` of the block's ``op`` and
     ``push``) and ``mj_step2`` of the tick :func:`tick_open` began."""
-    sc = scratch()
+    _close(scratch(), k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev,
+           flt, tk, xio, net)
+
+
+@njit
+def _close(sc, k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt, tk,
+           xio, net):
+    """:func:`tick_close` with the block's scratch ``sc``."""
     t = ls[LS_TIME]
     T, T_cmd = sc[6], sc[10]
     for i in range(4):
@@ -857,8 +874,96 @@ def tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, 
 def tick_close_open(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
                     noise, rows, ev, flt, tk, xio, net):
     """:func:`tick_close` of this tick and :func:`tick_open` of the next in one call (one
-    dispatch from Python instead of two, within a block)."""
-    tick_close(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
-               tk, xio, net)
-    tick_open(fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
+    dispatch from Python instead of two, within a block; one scratch)."""
+    sc = scratch()
+    _close(sc, k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev, flt,
+           tk, xio, net)
+    _open(sc, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt, tk,
+          xio, net)
+
+
+# -- compiled controllers of the user's own, called inside the block -----------------------------
+# (twin.controllers.compiled: C callbacks by address).  The same tick as tick_open, the
+# commands of TeleopLoop.ask / _set_commands, and tick_close, without returning to Python.
+@njit
+def _user_status(t, ls, ev, side, status):
+    """Events at the first failing tick of a run and at the first good one after it."""
+    failing = status != 1
+    if failing != (ls[LS_USER_FAILING + side] != 0.0):
+        if failing:
+            _event(ev, ls, t, EV_CONTROLLER_FAILED, side, status)
+        else:
+            _event(ev, ls, t, EV_CONTROLLER_OK, side, 0)
+    ls[LS_USER_FAILING + side] = 1.0 if failing else 0.0
+    return not failing
+
+
+@njit
+def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub):
+    """The compiled controllers' commands into ``tk`` (``uf``: their callbacks' addresses,
+    0 for a side of the built-in's; ``ub``: their observation and output buffers), checked
+    as the Python path checks them (TeleopLoop._set_commands)."""
+    t = tk[TK_T]
+    if tk[TK_RAISED] != 0.0:  # an injected controller-exception: nobody is asked
+        failed = False
+    else:
+        failed = False
+        if uf[0] != 0:
+            counts, wrench, out = ub[0], ub[1], ub[2]
+            for i in range(7):
+                counts[i] = tk[TK_COUNTS + i]
+            for i in range(6):
+                wrench[i] = xio[XIO_WRENCH + i]
+            st = ccall_i64(uf[0], (t, counts.ctypes.data, wrench.ctypes.data, out.ctypes.data))
+            if _user_status(t, ls, ev, 0, st):
+                if tk[TK_HELD] != 0.0:  # the reading was rejected: torques off, as built in
+                    for i in range(7):
+                        tk[TK_TAU + i] = 0.0
+                else:  # an injected master-tau-nan (control() wrote NaN) reaches yours too
+                    nan = not _all_finite(tk[TK_TAU:TK_TAU + 7])
+                    for i in range(7):
+                        tk[TK_TAU + i] = math.nan if nan else out[i] * kt[i]
+            else:
+                failed = True
+                for i in range(7):
+                    tk[TK_TAU + i] = 0.0
+        if uf[1] != 0 and wd[0] == 0.0:  # tripped: the safety layer holds the slave
+            T, q, ft, out = ub[3], ub[4], ub[5], ub[6]
+            for i in range(16):
+                T[i] = xio[XIO_T_CMD + i]
+            for i in range(6):
+                q[i] = tk[TK_QS + i]
+                ft[i] = tk[TK_FT + i]
+            st = ccall_i64(uf[1], (t, T.ctypes.data, q.ctypes.data, ft.ctypes.data,
+                                   out.ctypes.data))
+            if _user_status(t, ls, ev, 1, st):
+                for i in range(6):
+                    tk[TK_TAU_S + i] = out[i]
+            else:  # the built-in slave's torques stay: they hold its last good command
+                failed = True
+    if failed:
+        tk[TK_PRODUCED] = 0.0
+        tk[TK_RAISED] = 1.0
+    elif lp[LP_DEADLINE] > 0.0 and tk[TK_PRODUCED] != 0.0:
+        ts = np.empty(2, np.int64)
+        if _clock(fn, ts) - xio[XIO_T0] > lp[LP_DEADLINE]:
+            tk[TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
+
+
+@njit(nogil=True)
+def run_block_user(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+                   noise, rows, ev, flt, net, tk, xio, uf, ub):
+    """:func:`run_block` with the compiled controllers ``uf`` (see :func:`ask_compiled`)
+    called on each tick between its halves."""
+    ls[LS_EVENTS] = 0.0
+    ls[LS_DROPPED] = 0.0
+    kt = dev[3]
+    sc = scratch()  # once per block (no state survives a tick in it)
+    for k in range(n):
+        _open(sc, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
               tk, xio, net)
+        ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub)
+        _close(sc, k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev,
+               flt, tk, xio, net)
+    return n
+

@@ -32,6 +32,7 @@ so those objects tell the truth after a block (``loop.watchdog.tripped``,
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -428,6 +429,8 @@ class TeleopLoop:
         call) and appends their events to ``self.events``."""
         if not 0 < n <= BLOCK_TICKS:
             raise ValueError(f"n: must be in 1..{BLOCK_TICKS} ticks, got {n}")
+        if self._compiled is not None:
+            return self._run_compiled(n)
         if self._users:
             return self._run_ticks(n)
         op, push = self._block_inputs(n)
@@ -456,6 +459,48 @@ class TeleopLoop:
         self._block = (None, None, 0, 0)  # op, push, ticks, ticks done
         self._failing = {"master": False, "slave": False}
         self._kt = np.ascontiguousarray(self.motors.kt)
+        self._compiled = self._compile_users()
+
+    def _compile_users(self):
+        """(addresses, buffers, callbacks) when every controller of the user's own is a
+        numba-compiled function that fits the in-kernel call (twin.controllers.compiled),
+        else None: the Python path, tick by tick."""
+        from twin.controllers.compiled import c_callback, is_compiled
+
+        if not self._users or not all(is_compiled(c.fn) for c in self._users.values()):
+            return None
+        callbacks = {side: c_callback(side, c.fn) for side, c in self._users.items()}
+        if any(cb is None for cb in callbacks.values()):
+            return None
+        uf = np.array([callbacks[s].address if s in callbacks else 0
+                       for s in ("master", "slave")], dtype=np.int64)
+        ub = (np.zeros(7), np.zeros(6), np.zeros(7), np.zeros(16), np.zeros(6), np.zeros(6),
+              np.zeros(6))
+        self._raised: list = []  # the callbacks' exceptions (sys.unraisablehook's args)
+        return uf, ub, callbacks  # the callbacks kept alive while the kernel calls them
+
+    @property
+    def compiled_controllers(self) -> bool:
+        """The controllers of the user's own run inside the compiled block of ticks."""
+        return self._compiled is not None
+
+    def _run_compiled(self, n: int) -> np.ndarray:
+        """``n`` ticks with compiled controllers called inside the kernel."""
+        op, push = self._block_inputs(n)
+        uf, ub, _ = self._compiled
+        # numba reports a callback's exception through sys.unraisablehook (with the GIL):
+        # kept for the event's words, not printed
+        hook, sys.unraisablehook = sys.unraisablehook, self._keep_raised
+        try:
+            K.run_block_user(n, self._fn, self._addr[0], self._addr[1], self._lp, self._ls,
+                             self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd,
+                             op, push, self.watchdog.kernel_state, self._noise, self.rows,
+                             self._ev, self._faults, self._net, self._tk, self._xio, uf, ub)
+        finally:
+            sys.unraisablehook = hook
+        self._events_to_text()
+        self.controller_time.append(self.rows[:n, _TIMING].copy())
+        return self.rows[:n]
 
     def _run_ticks(self, n: int) -> np.ndarray:
         """``n`` ticks with the user's controllers called between the halves of each; the
@@ -645,7 +690,31 @@ class TeleopLoop:
         if not n:
             return
         for t, code, a, b in self._ev[:n].tolist():
-            self.events.append((t,) + _event_text(int(code), a, b))
+            if code in (K.EV_CONTROLLER_FAILED, K.EV_CONTROLLER_OK):
+                self.events.append((t,) + self._controller_event(int(code), int(a), int(b)))
+            else:
+                self.events.append((t,) + _event_text(int(code), a, b))
+
+    def _keep_raised(self, unraisable) -> None:
+        """The first exception of a run of failing ticks (they raise on every tick)."""
+        if not self._raised:
+            self._raised.append(unraisable)
+
+    def _controller_event(self, code: int, side_i: int, status: int) -> tuple[str, str]:
+        """The Python path's words (``_checked``) for a compiled controller's event."""
+        from twin.controllers.compiled import status_text
+
+        side = ("master", "slave")[side_i]
+        c = self._users[side]
+        if code == K.EV_CONTROLLER_OK:
+            self._raised.clear()
+            return "info", f"controller: {side} {c.name} commands again"
+        what = status_text(status, side)
+        exc = self._raised[0].exc_value if status == 0 and self._raised else None
+        if exc is not None:  # the words of the Python path (UserController)
+            what = f"raised {type(exc).__name__}: {exc}"
+        self._raised.clear()
+        return "error", f"controller: {side} {c.name} {what}; no command this tick"
 
     def pop_events(self) -> list[tuple[float, str, str]]:
         ev, self.events = self.events, []
