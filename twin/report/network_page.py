@@ -85,7 +85,8 @@ def transparency(a: dict, m: dict) -> go.Figure | None:
     ratio = m.get("transparency")
     title = (f"Transparency {num(ratio, digits=3)} = perceived "
              f"{num(m.get('stiffness_perceived_N_m'), 1e-3, 1, 'kN/m')} / environment "
-             f"{num(m.get('stiffness_environment_N_m'), 1e-3, 1, 'kN/m')}")
+             f"{num(m.get('stiffness_environment_N_m'), 1e-3, 1, 'kN/m')} (loading); held "
+             f"{num(m.get('transparency_held'), digits=3)}")
     fig.update_xaxes(title_text="penetration below the table top (mm)")
     fig.update_yaxes(title_text="force along +z0 (N)")
     layout(fig, title, height=430)
@@ -153,7 +154,13 @@ def table(ms: list[dict], labels: list[str]):
             ("stiffness perceived at the master", "stiffness_perceived_N_m", 1e-3, 1,
              "kN/m"),
             ("stiffness of the environment", "stiffness_environment_N_m", 1e-3, 1, "kN/m"),
-            ("transparency (perceived / environment)", "transparency", 1, 3, ""))
+            ("transparency (perceived / environment)", "transparency", 1, 3, ""),
+            ("held stiffness perceived (secant, whole press)", "stiffness_held_perceived_N_m",
+             1e-3, 1, "kN/m"),
+            ("held stiffness of the environment", "stiffness_held_environment_N_m", 1e-3, 1,
+             "kN/m"),
+            ("held transparency (the one to read under delay)", "transparency_held", 1, 3,
+             ""))
     rows = [["architecture"] + [str(m.get("architecture", DASH)) for m in ms]]
     for key, label in (("delay_ms", "round-trip delay (ms)"), ("jitter_ms", "jitter (ms)"),
                        ("loss", "loss rate")):
