@@ -278,8 +278,10 @@ def test_same_seed_same_log_every_topic(tmp_path, name):
     a = run_scenario(name, p, tmp_path / "a", progress=False)
     b = run_scenario(name, p, tmp_path / "b", progress=False)
     ra, rb = read_run(a["log"]), read_run(b["log"])
+    # the ideal network's log leaves out /network (twin.teleop.run.IDEAL_LAYOUT)
+    assert "/network" not in ra.topics
     for tl in TELEOP_LAYOUT.topics:
-        if tl.topic == "/loop/timing":  # wall-clock time, not a result
+        if tl.topic in ("/loop/timing", "/network"):  # wall-clock time, not a result
             continue
         sa, sb = ra.series(tl.topic), rb.series(tl.topic)
         assert sa.keys() == sb.keys()
