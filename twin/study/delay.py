@@ -497,8 +497,11 @@ def run(args, runner=None) -> int:
         sys.stderr.write("\n")
     from .stability import direct_delay_margin
 
+    # the margin of the loop the cells ran: a --set force_scale / position_scale applies
+    scales = {k: float(v) for k, _, v in (e.partition("=") for e in extra)
+              if k in ("force_scale", "position_scale")}
     paths = write_outputs(rows, Path(args.out), None if args.json is None else
-                          Path(args.json), direct_delay_margin(), wall,
+                          Path(args.json), direct_delay_margin(**scales), wall,
                           command=_command(args))
     failed = sum(1 for r in rows if r["status"] != "completed")
     print(f"twin study delay: {len(rows)} cells, {failed} failed, on {workers} worker(s) in "
