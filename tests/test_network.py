@@ -227,3 +227,11 @@ def test_a_controller_of_your_own_runs_with_direct_only():
     with pytest.raises(ValueError, match="direct architecture only"):
         TeleopLoop(cfg, script, push,
                    controllers={"slave": "examples.controllers.joint_pd:Controller"})
+
+
+def test_the_scenario_keys_default_to_the_network_configs_defaults():
+    """Two places hold the defaults (listing scenarios imports no numba): they agree."""
+    from twin.network import NetworkConfig, from_params
+
+    p = scenarios.parameters("contact")
+    assert from_params(p) == NetworkConfig()

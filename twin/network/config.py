@@ -14,12 +14,16 @@ from .channel import Link, schedule
 
 #: Gains of the architectures, with their defaults and why (docs/network.md, Gains).
 #:
-#: * ``wave_b`` (N s/m): the wave impedance of translation, an ESTIMATE chosen for the
-#:   contact it must render: a wave channel of one-way delay T feels, at low frequency,
-#:   like a spring b / T in series with the environment (Niemeyer and Slotine 2004), so
-#:   1000 N s/m gives 20 kN/m at 100 ms round trip against the ~50 kN/m of the slave's
-#:   stiff PD on the table (contact.toml); the price is an inertia b T (50 kg at the slave,
-#:   1.15 kg at the master through the contact scenario's force scale 0.023) in free motion.
+#: * ``wave_b`` (N s/m): the wave impedance of translation, an ESTIMATE tuned on this
+#:   twin (docs/network.md, Gains): a wave channel of one-way delay T renders contact
+#:   like a spring of order b / T in series with the environment and free space like an
+#:   inertia of order b T (Niemeyer and Slotine 2004), so a larger b is more transparent
+#:   in contact and heavier in free motion; and the master's velocity, quantized by its
+#:   encoders, reaches the displayed force times b.  Over b in {200, 500, 1000} N s/m and
+#:   the velocity filter at {10, 20, 50} Hz, 500 N s/m at 20 Hz was the one pair stable
+#:   in every probe cell (contact at 100 ms with and without 5 ms jitter and at 250 ms,
+#:   free motion at 50 and 250 ms) with 4 N of noise on F_m in free motion (0.09 N at the
+#:   master through the force scale 0.023); 1000 N s/m rang at 250 ms.
 #: * ``wave_b_rot`` (N m s/rad): 0.1, an ESTIMATE bounded by the master's wrist: its
 #:   orientation is read in steps of 4.4 mrad (the roll's 1440 counts), so b_rot times
 #:   that rate is a moment, and the renderer scales the whole wrench down when one motor
@@ -30,13 +34,13 @@ from .channel import Link, schedule
 #:   reflections between mismatched impedances ring.
 #: * ``drift_gain`` (1/s): 1/s, an ESTIMATE: the drift decays in ~1 s, slower than the
 #:   operator's motion so that it does not fight the waves.
-#: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 50 Hz.
-#:   The wave multiplies the velocity by b, and one count of an encoder in one tick is
-#:   ~0.24 m/s, so it must be filtered; but the filtered damper b*xd lags the stylus, and a
-#:   lagging damper puts energy into the device above its corner: at 10 Hz the master
-#:   oscillated at its torque limits in free motion at 50 ms round trip (measured), at 50 Hz
-#:   it does not.  direct and tdpa use the exact rate of the quantized pose, so that their
-#:   master port's energy is exactly F . dx.
+#: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 20 Hz
+#:   (with ``wave_b``, above).  The wave multiplies the velocity by b, and one count of an
+#:   encoder in one tick is ~0.24 m/s, so it must be filtered; but the filtered damper
+#:   b xd lags the stylus, and a lagging damper puts energy into the device above its
+#:   corner (at 10 Hz with b = 1000 N s/m the master oscillated at its torque limits in
+#:   free motion at 50 ms round trip).  direct and tdpa use the exact rate of the
+#:   quantized pose, so that their master port's energy is exactly F . dx.
 #: * ``tdpa_deadband`` (N): 1 N, an ESTIMATE: 20 times the F/T sensor's noise (0.05 N,
 #:   LoopConfig.ft_noise) and above the tool's inertial forces in free motion.
 #: * ``char_length`` (m): 0.1 m, an ESTIMATE (the tool's size): weighs rotation against
@@ -46,11 +50,11 @@ class NetworkConfig:
     architecture: str = "direct"
     forward: Link = field(default_factory=Link)  # master -> slave
     backward: Link = field(default_factory=Link)  # slave -> master
-    wave_b: float = 1000.0
+    wave_b: float = 500.0
     wave_b_rot: float = 0.1
     wave_filter_hz: float = 20.0
     drift_gain: float = 1.0
-    velocity_filter_hz: float = 50.0
+    velocity_filter_hz: float = 20.0
     tdpa_deadband: float = 1.0
     char_length: float = 0.1
 
