@@ -8,6 +8,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +100,13 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     if sink is not None:
         sink.meta, foxglove_rate, live = meta, 0.0, None
     start = time.perf_counter()
-    loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
+    from twin._jit import cache_is_warm
+
+    # the kernels' first loads go through LLVM callbacks that drop a KeyboardInterrupt (see
+    # twin._jit): with a warm cache they take well under a second, held back meanwhile
+    warm = cache_is_warm()
+    with _signals_held() if warm else nullcontext():
+        loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
     from twin.study.measures import NetworkMeter
 
     meter = NetworkMeter(TELEOP_LAYOUT, params, name)  # the summary's ``network``
@@ -133,7 +140,8 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 k = min(BLOCK_TICKS, n - done)
                 if session is not None:
                     session.wait(float(loop.data.time))  # the block's first tick
-                rows = loop.step(k)
+                with _signals_held() if warm and done == 0 else nullcontext():
+                    rows = loop.step(k)
                 events = loop.pop_events()
                 log.write_block(rows if logged == rows.shape[1]
                                 else np.ascontiguousarray(rows[:, :logged]), events)
