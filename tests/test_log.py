@@ -629,6 +629,8 @@ def test_ctrl_c_during_close_waits_for_the_finished_file(tmp_path, monkeypatch):
 def test_sigterm_ends_the_run_as_interrupted(tmp_path):
     path = tmp_path / "a.mcap"
     rows = golden_rows("idle")
+    with RunLogger(tmp_path / "warm.mcap") as log:  # the codec's kernels loaded (or compiled)
+        log.write_block(rows[:50])                  # before the signal, not while it lands
     with pytest.raises(SystemExit) as info:
         with RunLogger(path) as log:
             log.write_block(rows[:50])
