@@ -35,6 +35,7 @@ from twin import scenarios  # noqa: E402
 from twin.log import RunLogger  # noqa: E402
 from twin.sim.scene import Scene  # noqa: E402
 from twin.teleop.loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
+from twin.teleop.run import IDEAL_LAYOUT  # noqa: E402
 
 
 class BareScene:
@@ -76,15 +77,18 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
             path = os.path.join(tmp, f"bench{s}.mcap")
             # The constructor loads the writer's kernels: outside the timing, as twin run's
             # start-up is; closing the file (the writer's last blocks) is inside.
-            log = (RunLogger(path, {"benchmark": "loop"}, static_frames=static_frames(loop),
-                             tf_frames=TF_FRAMES) if logging else None)
+            # the rows twin run logs: an ideal network's leave out /network (twin.teleop.run)
+            log = (RunLogger(path, {"benchmark": "loop"}, layout=IDEAL_LAYOUT,
+                             static_frames=static_frames(loop), tf_frames=TF_FRAMES)
+                   if logging else None)
             t0 = time.perf_counter()
             done = 0
             while done < per_seg:
                 k = min(BLOCK_TICKS, per_seg - done)
                 rows = loop.step(k)
                 if log is not None:
-                    log.write_block(rows, loop.pop_events())
+                    log.write_block(np.ascontiguousarray(rows[:, :IDEAL_LAYOUT.width]),
+                                    loop.pop_events())
                 done += k
             if log is not None:
                 log.close()

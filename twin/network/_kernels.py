@@ -101,13 +101,21 @@ PW = 32  # floats per packet
 @njit
 def rot_log(R, out, o):
     """``out[o:o+3]`` = the rotation vector of R (axis times angle, |angle| <= pi)."""
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    _log9(R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2],
+          out, o)
+
+
+@njit
+def _log9(r00, r01, r02, r10, r11, r12, r20, r21, r22, out, o):
+    """:func:`rot_log` of the matrix given element by element (no array to allocate)."""
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
     c = min(1.0, max(-1.0, c))
     th = math.acos(c)
-    x, y, z = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    x, y, z = r21 - r12, r02 - r20, r10 - r01
     if th < 1e-6:
         k = 0.5 + th * th / 12.0  # th / (2 sin th), to second order
     elif th > math.pi - 1e-4:  # near pi the skew part vanishes: R ~ 2 a a^T - I
+        R = np.array([[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]])
         i = 0
         if R[1, 1] > R[i, i]:
             i = 1
@@ -144,8 +152,16 @@ def rot_exp_left(w0, w1, w2, R):
 def twist_between(T_new, T_old, dt, out):
     """The twist in {0} that moves ``T_old`` to ``T_new`` in ``dt``:
     ``v = dp / dt``, ``w = log(R_new R_old^T) / dt`` (spatial angular velocity)."""
-    dR = np.dot(np.ascontiguousarray(T_new[:3, :3]), np.ascontiguousarray(T_old[:3, :3]).T)
-    rot_log(dR, out, 3)
+    A, B = T_new, T_old  # dR = R_new R_old^T, element by element: no allocation per tick
+    _log9(A[0, 0] * B[0, 0] + A[0, 1] * B[0, 1] + A[0, 2] * B[0, 2],
+          A[0, 0] * B[1, 0] + A[0, 1] * B[1, 1] + A[0, 2] * B[1, 2],
+          A[0, 0] * B[2, 0] + A[0, 1] * B[2, 1] + A[0, 2] * B[2, 2],
+          A[1, 0] * B[0, 0] + A[1, 1] * B[0, 1] + A[1, 2] * B[0, 2],
+          A[1, 0] * B[1, 0] + A[1, 1] * B[1, 1] + A[1, 2] * B[1, 2],
+          A[1, 0] * B[2, 0] + A[1, 1] * B[2, 1] + A[1, 2] * B[2, 2],
+          A[2, 0] * B[0, 0] + A[2, 1] * B[0, 1] + A[2, 2] * B[0, 2],
+          A[2, 0] * B[1, 0] + A[2, 1] * B[1, 1] + A[2, 2] * B[1, 2],
+          A[2, 0] * B[2, 0] + A[2, 1] * B[2, 1] + A[2, 2] * B[2, 2], out, 3)
     for i in range(3):
         out[i] = (T_new[i, 3] - T_old[i, 3]) / dt
         out[3 + i] = out[3 + i] / dt

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from twin._jit import njit
 
 from ._kernels import (
@@ -178,11 +176,11 @@ def master_send(net, tick, t, hold, T_m, wcmd, R_map):
     its packet."""
     np_, ns, row = net[0], net[1], net[6]
     kf, km = np_[NP_KF], np_[NP_KM]
-    f = np.dot(R_map, np.ascontiguousarray(wcmd[:3]))
-    m = np.dot(R_map, np.ascontiguousarray(wcmd[3:]))
-    for i in range(3):
-        ns[NS_FM + i] = -f[i] / kf if kf > 0.0 else 0.0
-        ns[NS_FM + 3 + i] = -m[i] / km if km > 0.0 else 0.0
+    for i in range(3):  # R_map wcmd, by hand: no array to allocate each tick
+        f = R_map[i, 0] * wcmd[0] + R_map[i, 1] * wcmd[1] + R_map[i, 2] * wcmd[2]
+        m = R_map[i, 0] * wcmd[3] + R_map[i, 1] * wcmd[4] + R_map[i, 2] * wcmd[5]
+        ns[NS_FM + i] = -f / kf if kf > 0.0 else 0.0
+        ns[NS_FM + 3 + i] = -m / km if km > 0.0 else 0.0
     dt = np_[NP_DT]
     p = dot6(ns[NS_FM:NS_FM + 6], ns[NS_XM:NS_XM + 6])
     ns[NS_E] += p * dt
