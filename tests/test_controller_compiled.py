@@ -68,6 +68,11 @@ def _wrong_shape(t, counts, wrench):
 
 
 @numba.njit
+def _matrix(t, T_cmd, q, ft):
+    return np.zeros((1, 6))
+
+
+@numba.njit
 def _nan_later(t, counts, wrench):
     return np.full(7, np.nan) if t >= 0.2 else np.zeros(7)
 
@@ -76,6 +81,7 @@ def _nan_later(t, counts, wrench):
     ("slave", _raises_later, "raised ValueError: no model"),
     ("master", _wrong_shape, "returned shape (5,), expected (7,)"),
     ("master", _nan_later, "returned a non-finite value"),
+    ("slave", _matrix, "returned a 2-d array, expected (6,)"),
 ])
 def test_a_failing_compiled_controller_is_caught_by_the_safety_layer(side, fn, text):
     loop = _loop("free-motion", {side: fn})
@@ -85,7 +91,7 @@ def test_a_failing_compiled_controller_is_caught_by_the_safety_layer(side, fn, t
     assert np.all(np.isfinite(rows[:, EFFORT_S:EFFORT_S + 6]))
     ours = [e for e in loop.events if e[2].startswith(f"controller: {side}")]
     assert len(ours) == 1 and text in ours[0][2]  # once per run of failing ticks
-    t_fail = 0.0 if fn is _wrong_shape else 0.2
+    t_fail = 0.0 if fn in (_wrong_shape, _matrix) else 0.2
     assert ours[0][0] == pytest.approx(t_fail, abs=1e-9)
 
 

@@ -56,6 +56,30 @@ def test_the_loss_models_lose_the_mean_fraction_in_bursts_of_the_mean_length(bur
     assert runs.mean() == pytest.approx(want, rel=0.05)
 
 
+def test_past_the_schedules_end_the_last_delay_goes_on_within_the_ring():
+    """A loop stepped beyond its duration (TeleopEnv's ticks): the receiver keeps getting
+    the packet its delay says, one the sender's ring still holds."""
+    link = Link(delay=0.01, period=0.002)
+    s = schedule(link, 100, DT, np.random.default_rng(0))
+    ns = np.zeros(N.NS_SIZE)
+    ns[N.NS_HELD_S] = -1.0
+    last = s.held[-1]
+    for tick in range(100, 400):
+        ns[N.NS_SENT_M] = tick // s.every  # the newest packet the sender has written
+        h, _ = N.held(s.held, ns, N.NS_SENT_M, N.NS_HELD_S, tick, s.every)
+        assert 10 <= tick - 2 * h <= 10 + 2 * s.every  # sent 10 ms (and a period) before
+        assert ns[N.NS_SENT_M] - h < s.ring and h >= last  # in the ring, never older
+        last = h
+
+
+def test_a_send_period_is_not_the_ideal_network():
+    from twin.network import NetworkConfig
+
+    assert NetworkConfig().ideal(DT)
+    assert not NetworkConfig(forward=Link(period=0.01)).ideal(DT)
+    assert not NetworkConfig(architecture="wave").ideal(DT)
+
+
 def test_same_seed_same_schedule_another_seed_another():
     link = Link(delay=0.05, jitter=0.005, loss=0.1, burst=4)
     a = schedule(link, 5000, DT, np.random.default_rng(7)).held
@@ -211,6 +235,7 @@ def test_same_seed_same_run_with_jitter_and_loss(arch):
     (["burst=0.5", "loss=0.1"], "^burst: "),
     (["architecture=wave", "feedback=false"], "feedback=true"),
     (["send_period_ms=2.5"], "^send_period_ms: must be a whole number of 1 ms ticks"),
+    (["loss=0.9", "burst=2"], "^burst: a mean loss of 0.9 needs bursts of at least 9"),
     (["architecture=udp"], "architecture"),
 ])
 def test_bad_network_settings_name_the_key(sets, what):

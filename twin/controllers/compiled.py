@@ -11,7 +11,8 @@ a status the safety layer reads:
 * :data:`RAISED`: the function raised (numba returns 0 from a callback that raised, and
   prints the exception on stderr: its text never reaches the kernel);
 * :data:`NONFINITE`: a value not finite;
-* ``WRONG_SHAPE + n``: it returned ``n`` values, not the side's 7 or 6.
+* ``WRONG_SHAPE + n``: it returned ``n`` values, not the side's 7 or 6;
+* ``WRONG_NDIM + d``: it returned a ``d``-dimensional array (a scalar: 0), not a vector.
 
 A function whose types do not fit (it returns a tuple, takes other arguments) fails to
 compile here: it then runs on the Python path, at Python speed, as before.
@@ -25,7 +26,7 @@ from numba import carray, types
 
 from twin._jit import JIT_ENABLED
 
-OK, RAISED, NONFINITE, WRONG_SHAPE = 1, 0, 3, 1000
+OK, RAISED, NONFINITE, WRONG_SHAPE, WRONG_NDIM = 1, 0, 3, 1000, 2000
 
 #: master: (t, counts (7,), wrench (6,), out currents (7,)); slave: (t, T_cmd (4, 4),
 #: q (6,), ft (6,), out torques (6,)); arrays by address.
@@ -54,8 +55,10 @@ def _master(fn):
         counts = carray(counts_p, 7, np.float64).copy()
         wrench = carray(wrench_p, 6, np.float64).copy()
         out = carray(out_p, 7, np.float64)
-        res = np.asarray(fn(t, counts, wrench), dtype=np.float64).ravel()
-        return _write(res, out)
+        res = np.asarray(fn(t, counts, wrench), dtype=np.float64)
+        if res.ndim != 1:
+            return WRONG_NDIM + res.ndim
+        return _write(res.ravel(), out)  # (a no-op on the vector: it types any ndim)
     return callback
 
 
@@ -65,8 +68,10 @@ def _slave(fn):
         q = carray(q_p, 6, np.float64).copy()
         ft = carray(ft_p, 6, np.float64).copy()
         out = carray(out_p, 6, np.float64)
-        res = np.asarray(fn(t, T, q, ft), dtype=np.float64).ravel()
-        return _write(res, out)
+        res = np.asarray(fn(t, T, q, ft), dtype=np.float64)
+        if res.ndim != 1:
+            return WRONG_NDIM + res.ndim
+        return _write(res.ravel(), out)  # (a no-op on the vector: it types any ndim)
     return callback
 
 
@@ -84,11 +89,13 @@ def _write(res, out):
 
 def status_text(status: int, side: str) -> str:
     """What a callback's status says went wrong (the event's words)."""
+    n = 7 if side == "master" else 6
     if status == RAISED:
-        return "raised (a compiled controller: its exception is on stderr)"
+        return "raised (a compiled controller; its exception could not be read)"
     if status == NONFINITE:
         return "returned a non-finite value"
+    if status >= WRONG_NDIM:
+        return f"returned a {status - WRONG_NDIM}-d array, expected ({n},)"
     if status >= WRONG_SHAPE:
-        n = 7 if side == "master" else 6
         return f"returned shape ({status - WRONG_SHAPE},), expected ({n},)"
     return f"failed (status {status})"

@@ -309,12 +309,19 @@ def send(buf, every, sent_slot, ns, tick, row):
 
 
 @njit
-def held(sched, ns, sent_slot, held_slot, tick):
+def held(sched, ns, sent_slot, held_slot, tick, every):
     """Sequence number of the packet the receiver holds on ``tick`` (-1: none): the
     schedule's, but never one not yet written (the sender of this tick may not have run);
-    sets ``ns[held_slot]``; returns (seq, whether it is new)."""
+    sets ``ns[held_slot]``; returns (seq, whether it is new).  Past the schedule's end (a
+    loop stepped beyond its duration) the last tick's delay goes on, every packet arriving:
+    the held packet stays within the sender's ring."""
     n = sched.size
-    h = sched[tick] if tick < n else sched[n - 1]
+    if tick < n:
+        h = sched[tick]
+    elif sched[n - 1] >= 0:
+        h = sched[n - 1] + (tick - (n - 1)) // every
+    else:
+        h = -1
     h = min(h, int(ns[sent_slot]))
     new = h != int(ns[held_slot])
     ns[held_slot] = h

@@ -59,6 +59,10 @@ class Link:
         if 0.0 < self.burst < 1.0:
             raise ValueError(f"{name}.burst: a mean burst is 0 (independent) or >= 1 packet, "
                              f"got {self.burst!r}")
+        if self.burst >= 1.0 and self.loss > 0.0 and self.loss / (1.0 - self.loss) > self.burst:
+            raise ValueError(f"{name}.burst: a mean loss of {self.loss:g} needs bursts of at "
+                             f"least {self.loss / (1.0 - self.loss):.3g} packets, got "
+                             f"{self.burst:g}")
         every = self.period / dt
         if not (math.isfinite(every) and every >= 1.0 - _EPS and abs(every - round(every)) < 1e-6):
             raise ValueError(f"{name}.period: must be a whole number of {1e3 * dt:g} ms ticks, "
@@ -67,10 +71,10 @@ class Link:
     def every(self, dt: float) -> int:
         return max(1, round(self.period / dt))
 
-    @property
-    def ideal(self) -> bool:
-        """Every packet arrives on the tick it is sent."""
-        return self.delay == 0.0 and self.jitter == 0.0 and self.loss == 0.0
+    def ideal(self, dt: float) -> bool:
+        """A packet every tick, each arriving on the tick it is sent."""
+        return (self.delay == 0.0 and self.jitter == 0.0 and self.loss == 0.0
+                and self.every(dt) == 1)
 
 
 @dataclass(frozen=True)

@@ -73,11 +73,11 @@ class NetworkConfig:
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{key}: must be a finite value >= 0, got {v!r}")
 
-    @property
-    def ideal(self) -> bool:
-        """The thesis's loop: ``direct`` over a channel that delivers every packet at once."""
-        return (self.architecture == "direct" and self.forward.ideal and self.backward.ideal
-                and self.forward.period == self.backward.period)
+    def ideal(self, dt: float) -> bool:
+        """The thesis's loop: ``direct`` over a channel that delivers a packet every tick
+        of ``dt``, at once."""
+        return self.architecture == "direct" and self.forward.ideal(dt) and \
+            self.backward.ideal(dt)
 
     def settings(self) -> dict:
         """The settings a run's summary reports (``network``)."""

@@ -134,7 +134,7 @@ def master_port(net, tick, t, hold, w_disp):
     (it displays nothing)."""
     np_, ns, buf = net[0], net[1], net[5]
     arch = np_[NP_ARCH]
-    h, new = held(net[3], ns, NS_SENT_S, NS_HELD_M, tick)
+    h, new = held(net[3], ns, NS_SENT_S, NS_HELD_M, tick, int(np_[NP_S_EVERY]))
     ns[NS_ARR] = 1.0 if new else 0.0
     pkt = buf[h % buf.shape[0]]
     ns[NS_AGE] = t - pkt[PS_TIME] if h >= 0 else math.nan
@@ -230,7 +230,7 @@ def slave_port(net, tick, t, tripped, T_cmd):
     slave holds (no packet yet, the master's reading not valid, or the watchdog tripped)."""
     np_, ns, buf = net[0], net[1], net[4]
     arch = np_[NP_ARCH]
-    h, new = held(net[2], ns, NS_SENT_M, NS_HELD_S, tick)
+    h, new = held(net[2], ns, NS_SENT_M, NS_HELD_S, tick, int(np_[NP_M_EVERY]))
     ns[NS_ARR + 1] = 1.0 if new else 0.0
     pkt = buf[h % buf.shape[0]]
     ns[NS_AGE + 1] = t - pkt[PM_TIME] if h >= 0 else math.nan
@@ -269,21 +269,22 @@ def slave_port(net, tick, t, tripped, T_cmd):
         row[PS_E] = ns[NS_WSENT_S]
     else:  # tdpa
         r2 = np_[NP_R2]
-        if math.sqrt(wdot(1.0 / r2, F, F)) < np_[NP_DEADBAND]:
-            for i in range(6):
-                F[i] = 0.0  # sensor noise is no energy flow (the port's wrench, logged)
+        Fc = net[10]  # what the controllers see of F_s: sensor noise is no energy flow
+        small = math.sqrt(wdot(1.0 / r2, F, F)) < np_[NP_DEADBAND]
+        for i in range(6):
+            Fc[i] = 0.0 if small else F[i]
         if hold:
             for i in range(6):
                 xd[i] = 0.0
         else:
-            drift_correction(np_, T_goal, Tsd, F, c)
+            drift_correction(np_, T_goal, Tsd, Fc, c)
             for i in range(6):
                 c[i] += pkt[PM_X + i]
             budget = pkt[PM_E] - ns[NS_EOUT_S]  # the master's input energy, less ours out
-            ns[NS_DISS + 1] += limit_output(budget, dot6(F, c), dt, c, F, 1.0 / r2, xd)
+            ns[NS_DISS + 1] += limit_output(budget, dot6(Fc, c), dt, c, Fc, 1.0 / r2, xd)
         row[PS_HAVE] = 1.0
         for i in range(6):
-            row[PS_W + i] = -F[i]
+            row[PS_W + i] = -Fc[i]
     for i in range(6):
         ns[NS_XS + i] = xd[i]
     if not hold:

@@ -80,7 +80,8 @@ LS_JUMP_AGE = 41  # 7: ticks a latched jump has been consistent with the other c
 LS_FT_WAS_TARED = 48  # the last tick's F/T sample was read under a finished tare
 LS_LAST_FT_TARED = 49  # the last real sample (LS_LAST_FT, what a dropout repeats) was tared
 LS_USER_FAILING = 50  # 2: the compiled controller of [master, slave] gave no command last tick
-LS_SIZE = 52
+LS_USER_RAISES = 52  # compiled controllers' raises in this block (their exceptions' order)
+LS_SIZE = 53
 
 # -- slots of the loop parameters ``lp`` (float64) ----------------------------------------------
 (LP_DT, LP_TARE_AT, LP_COMMAND_EVERY, LP_DEADLINE, LP_SLAVE_STEP, LP_RESIDUAL_LIMIT,
@@ -105,7 +106,8 @@ EV_FAULT_DETECTED = 12  # a: fault kind (FAULT_*), b: channel (-1: none or all)
 EV_WATCHDOG_FAULT = 13  # the watchdog tripped on a detected fault
 EV_RESIDUAL = 14  # the master's counts disagree (closure residual over its limit): rejected
 EV_FT_TARED = 15  # the first sample read under a new tare offset (a: the window's samples)
-EV_CONTROLLER_FAILED = 16  # a compiled controller gave no command (a: 0 master, 1 slave; b: status)
+EV_CONTROLLER_FAILED = 16  # a compiled controller gave no command (a: 0 master, 1 slave; b:
+#   status, or for a raise -1 - the raise's index in the block: its exception's place)
 EV_CONTROLLER_OK = 17  # it commands again (a: side)
 
 # -- faults: the kinds injected (rows of ``flt``) are also the kinds detected ---------------------
@@ -385,6 +387,8 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m)
         master_twist(net, T_m)
         have = master_port(net, tick, t, True, w_disp)
+        if have:  # what the master holds (tick_open gives it to yours), not the sensed one
+            map_wrench(R_map, w_disp, w_B)
         for i in range(6):
             wcmd[i] = 0.0
         for i in range(7):
@@ -889,9 +893,13 @@ def tick_close_open(k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd,
 def _user_status(t, ls, ev, side, status):
     """Events at the first failing tick of a run and at the first good one after it."""
     failing = status != 1
+    code = status
+    if status == 0:  # a raise: numba hands each one's exception on, in order
+        code = -1.0 - ls[LS_USER_RAISES]
+        ls[LS_USER_RAISES] += 1.0
     if failing != (ls[LS_USER_FAILING + side] != 0.0):
         if failing:
-            _event(ev, ls, t, EV_CONTROLLER_FAILED, side, status)
+            _event(ev, ls, t, EV_CONTROLLER_FAILED, side, code)
         else:
             _event(ev, ls, t, EV_CONTROLLER_OK, side, 0)
     ls[LS_USER_FAILING + side] = 1.0 if failing else 0.0
@@ -957,6 +965,7 @@ def run_block_user(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
     called on each tick between its halves."""
     ls[LS_EVENTS] = 0.0
     ls[LS_DROPPED] = 0.0
+    ls[LS_USER_RAISES] = 0.0
     kt = dev[3]
     sc = scratch()  # once per block (no state survives a tick in it)
     for k in range(n):

@@ -499,6 +499,7 @@ class TeleopLoop:
         finally:
             sys.unraisablehook = hook
         self._events_to_text()
+        self._raised.clear()
         self.controller_time.append(self.rows[:n, _TIMING].copy())
         return self.rows[:n]
 
@@ -696,8 +697,9 @@ class TeleopLoop:
                 self.events.append((t,) + _event_text(int(code), a, b))
 
     def _keep_raised(self, unraisable) -> None:
-        """The first exception of a run of failing ticks (they raise on every tick)."""
-        if not self._raised:
+        """Each raise's exception, in order, for the block's events (the kernel's event of
+        a raise says which; at most two a tick)."""
+        if len(self._raised) < 2 * BLOCK_TICKS:
             self._raised.append(unraisable)
 
     def _controller_event(self, code: int, side_i: int, status: int) -> tuple[str, str]:
@@ -707,13 +709,14 @@ class TeleopLoop:
         side = ("master", "slave")[side_i]
         c = self._users[side]
         if code == K.EV_CONTROLLER_OK:
-            self._raised.clear()
             return "info", f"controller: {side} {c.name} commands again"
-        what = status_text(status, side)
-        exc = self._raised[0].exc_value if status == 0 and self._raised else None
-        if exc is not None:  # the words of the Python path (UserController)
-            what = f"raised {type(exc).__name__}: {exc}"
-        self._raised.clear()
+        if status >= 0:
+            what = status_text(status, side)
+        else:  # a raise: its exception is the block's (-status - 1)th
+            i = -status - 1
+            exc = self._raised[i].exc_value if i < len(self._raised) else None
+            what = (f"raised {type(exc).__name__}: {exc}" if exc is not None  # as the Python path
+                    else status_text(0, side))
         return "error", f"controller: {side} {c.name} {what}; no command this tick"
 
     def pop_events(self) -> list[tuple[float, str, str]]:

@@ -128,7 +128,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
             if session.server is not None:
                 print(f"twin run: serving {name} on {session.server.url} (Foxglove: Open "
                       f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
-        ideal = cfg.network.ideal
+        ideal = cfg.network.ideal(cfg.control_dt)
         logged = IDEAL_LAYOUT.width if ideal and sink is None else TELEOP_LAYOUT.width
         with sink if sink is not None else RunLogger(
                 mcap_path, meta, layout=IDEAL_LAYOUT if ideal else TELEOP_LAYOUT,
@@ -199,24 +199,34 @@ def _producers(loop: TeleopLoop) -> list:
 
 
 class _signals_held:
-    """Ctrl-C and SIGTERM held back (delivered on exit) while a block runs, in the main
-    thread; elsewhere a no-op."""
+    """Ctrl-C and SIGTERM deferred to the end of the block, in the main thread (elsewhere a
+    no-op): their handlers replaced by ones that only note the signal, which is raised
+    again, to the handlers put back, on exit.  A handler, not a signal mask: the mask is
+    the calling thread's, and a signal sent to the process goes to a thread that does not
+    block it (the log's writer thread), whose flag then raises in the main thread anyway,
+    possibly inside a callback that drops the exception (twin._jit)."""
 
     def __enter__(self):
         import signal
         import threading
 
-        self._held = threading.current_thread() is threading.main_thread()
-        if self._held:
-            self._old = signal.pthread_sigmask(signal.SIG_BLOCK,
-                                               {signal.SIGINT, signal.SIGTERM})
+        self._on = threading.current_thread() is threading.main_thread()
+        if self._on:
+            self._got: list[int] = []
+            self._old = {}
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old = signal.signal(sig, lambda n, _frame: self._got.append(n))
+                self._old[sig] = signal.SIG_DFL if old is None else old
         return self
 
     def __exit__(self, *exc):
-        if self._held:
+        if self._on:
             import signal
 
-            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+            for sig, old in self._old.items():
+                signal.signal(sig, old)
+            if self._got:
+                signal.raise_signal(self._got[0])  # to the handler put back
         return False
 
 
