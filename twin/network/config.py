@@ -41,8 +41,10 @@ from .channel import Link, schedule
 #:   corner (at 10 Hz with b = 1000 N s/m the master oscillated at its torque limits in
 #:   free motion at 50 ms round trip).  direct and tdpa use the exact rate of the
 #:   quantized pose, so that their master port's energy is exactly F . dx.
-#: * ``tdpa_deadband`` (N): 1 N, an ESTIMATE: 20 times the F/T sensor's noise (0.05 N,
-#:   LoopConfig.ft_noise) and above the tool's inertial forces in free motion.
+#: * ``tdpa_deadband`` (N): 0, none.  A deadband (1 N, 20 times the F/T noise, was tried)
+#:   hides the small forces' energy from the passivity controllers but not from the
+#:   port: with 5 ms jitter the observer then fell to -6 to -18 mJ; without one tdpa was
+#:   passive and stable there, and the noise did not cost the slave its motion (measured).
 #: * ``char_length`` (m): 0.1 m, an ESTIMATE (the tool's size): weighs rotation against
 #:   translation where a controller must pick one direction in both (a damper on a twist).
 @dataclass
@@ -55,7 +57,7 @@ class NetworkConfig:
     wave_filter_hz: float = 20.0
     drift_gain: float = 1.0
     velocity_filter_hz: float = 20.0
-    tdpa_deadband: float = 1.0
+    tdpa_deadband: float = 0.0
     char_length: float = 0.1
 
     def validate(self, dt: float) -> None:

@@ -64,7 +64,7 @@ def _network() -> dict[str, Param]:
                                     doc="wave: low-pass of the master's velocity (Hz; 0: none)"),
         "drift_gain": Param(float, 0.0, 100.0, default=1.0,
                             doc="position drift correction (1/s), wave and tdpa"),
-        "tdpa_deadband": Param(float, 0.0, 50.0, default=1.0,
+        "tdpa_deadband": Param(float, 0.0, 50.0, default=0.0,
                                doc="F/T force below which tdpa's slave port sees none (N)"),
     }
 
