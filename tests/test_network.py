@@ -236,6 +236,7 @@ def test_same_seed_same_run_with_jitter_and_loss(arch):
     (["architecture=wave", "feedback=false"], "feedback=true"),
     (["send_period_ms=2.5"], "^send_period_ms: must be a whole number of 1 ms ticks"),
     (["loss=0.9", "burst=2"], "^burst: a mean loss of 0.9 needs bursts of at least 9"),
+    (["m2s_burst=0.5", "loss=0.1"], "^m2s_burst: "),
     (["architecture=udp"], "architecture"),
 ])
 def test_bad_network_settings_name_the_key(sets, what):
@@ -260,3 +261,14 @@ def test_the_scenario_keys_default_to_the_network_configs_defaults():
 
     p = scenarios.parameters("contact")
     assert from_params(p) == NetworkConfig()
+
+
+def test_each_direction_can_have_its_own_delay():
+    """m2s_* and s2m_* replace the shared keys for one direction (m2s_delay_ms one way):
+    the packets' ages at each side are that direction's delay."""
+    s, rows = _run("contact", ["delay_ms=40", "m2s_delay_ms=80", "duration=1"])
+    assert s["network"]["forward"]["delay_ms"] == pytest.approx(80.0)
+    assert s["network"]["backward"]["delay_ms"] == pytest.approx(20.0)  # half of delay_ms
+    age = _col(rows, "/network", "age", 2)[200:]
+    np.testing.assert_allclose(age[:, 1], 0.080, atol=1e-9)  # at the slave, from the master
+    np.testing.assert_allclose(age[:, 0], 0.020, atol=1e-9)  # at the master, from the slave

@@ -137,11 +137,21 @@ def _lowpass(hz: float, dt: float) -> float:
 
 
 def from_params(p: dict) -> NetworkConfig:
-    """The network of a scenario's validated parameters (``delay_ms`` is the round trip,
-    split evenly between the directions; the other channel settings apply to both)."""
-    link = Link(delay=0.5e-3 * p["delay_ms"], jitter=1e-3 * p["jitter_ms"], loss=p["loss"],
-                burst=p["burst"], period=1e-3 * p["send_period_ms"])
-    return NetworkConfig(architecture=p["architecture"], forward=link, backward=link,
+    """The network of a scenario's validated parameters: ``delay_ms`` is the round trip,
+    split evenly between the directions, the other channel settings apply to both, and a
+    direction's own key (``m2s_*``: master to slave, ``s2m_*``: slave to master; its
+    ``delay_ms`` one way) replaces the shared one for that direction."""
+    def link(side: str) -> Link:
+        def get(key: str, shared: float) -> float:
+            return p.get(f"{side}_{key}", shared)
+
+        return Link(delay=1e-3 * get("delay_ms", 0.5 * p["delay_ms"]),
+                    jitter=1e-3 * get("jitter_ms", p["jitter_ms"]), loss=get("loss", p["loss"]),
+                    burst=get("burst", p["burst"]),
+                    period=1e-3 * get("send_period_ms", p["send_period_ms"]))
+
+    return NetworkConfig(architecture=p["architecture"], forward=link("m2s"),
+                         backward=link("s2m"),
                          wave_b=p["wave_b"], wave_b_rot=p["wave_b_rot"],
                          wave_filter_hz=p["wave_filter_hz"], drift_gain=p["drift_gain"],
                          velocity_filter_hz=p["velocity_filter_hz"],

@@ -64,6 +64,15 @@ def _network() -> dict[str, Param]:
                                     doc="wave: low-pass of the master's velocity (Hz; 0: none)"),
         "drift_gain": Param(float, 0.0, 100.0, default=1.0,
                             doc="position drift correction (1/s), wave and tdpa"),
+        # one direction's own setting instead of the shared one (m2s: master to slave,
+        # s2m: slave to master); absent unless set
+        **{f"{side}_{key}": Param(float, lo, hi, optional=True, doc=f"{side}: {what}")
+           for side in ("m2s", "s2m")
+           for key, lo, hi, what in (("delay_ms", 0.0, 1000.0, "one-way delay (ms)"),
+                                     ("jitter_ms", 0.0, 500.0, "mean extra delay (ms)"),
+                                     ("loss", 0.0, 0.9, "packets lost (fraction)"),
+                                     ("burst", 0.0, 1000.0, "mean loss burst (packets)"),
+                                     ("send_period_ms", 1.0, 100.0, "time between packets"))},
         "tdpa_deadband": Param(float, 0.0, 50.0, default=0.0,
                                doc="F/T force below which tdpa's slave port sees none (N)"),
     }
@@ -168,8 +177,10 @@ def _networked(build: Builder) -> Builder:
         except ValueError as e:  # named by the scenario's key, both directions being one
             text = str(e)
             for field, key in _LINK_KEYS.items():
-                for side in ("forward", "backward"):
-                    text = text.replace(f"{side}.{field}:", f"{key}:")
+                for side, pre in (("forward", "m2s"), ("backward", "s2m")):
+                    own = f"{pre}_{key}"  # the direction's own key if it was given
+                    text = text.replace(f"{side}.{field}:",
+                                        f"{own if own in p else key}:")
             raise ParamError(text) from None
         if cfg.network.architecture != "direct" and not cfg.master.feedback:
             raise ParamError(f"architecture: {cfg.network.architecture} renders the force its "

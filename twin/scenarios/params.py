@@ -33,6 +33,8 @@ class Param:
     doc: str = ""
     #: A key with a default may be left out of the scenario's file (the network's keys).
     default: ParamValue | None = None
+    #: A key that may be absent altogether (a per-direction override of a shared key).
+    optional: bool = False
 
     def check(self, key: str, value: ParamValue) -> ParamValue:
         if self.type is float and isinstance(value, int) and not isinstance(value, bool):
@@ -106,7 +108,7 @@ def load(name: str, schema: dict[str, Param],
     for key, p in schema.items():
         if key not in params and p.default is not None:
             params[key] = p.default
-    missing = sorted(set(schema) - set(params))
+    missing = sorted(k for k in set(schema) - set(params) if not schema[k].optional)
     if missing:
         raise ParamError(f"{path.name}: missing keys {missing}")
     for item in overrides or []:
