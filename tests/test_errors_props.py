@@ -33,7 +33,8 @@ VALUES = st.one_of(
 
 
 def _check_params(p, sc):
-    assert set(p) == set(sc.schema)
+    # every key, but an optional one (a direction's own channel setting) only when given
+    assert {k for k in sc.schema if not sc.schema[k].optional} <= set(p) <= set(sc.schema)
     for k, v in p.items():
         spec = sc.schema[k]
         assert isinstance(v, spec.type)

@@ -199,34 +199,28 @@ def _producers(loop: TeleopLoop) -> list:
 
 
 class _signals_held:
-    """Ctrl-C and SIGTERM deferred to the end of the block, in the main thread (elsewhere a
-    no-op): their handlers replaced by ones that only note the signal, which is raised
-    again, to the handlers put back, on exit.  A handler, not a signal mask: the mask is
-    the calling thread's, and a signal sent to the process goes to a thread that does not
-    block it (the log's writer thread), whose flag then raises in the main thread anyway,
-    possibly inside a callback that drops the exception (twin._jit)."""
+    """Ctrl-C and SIGTERM held back (delivered on exit) while a block runs, in the main
+    thread; elsewhere a no-op.  A mask is the calling thread's: once another thread runs
+    (the log's writer) a signal sent to the process can go to it, and its flag then raises
+    in the main thread all the same, so the hold of a run's first block narrows the window
+    of twin._jit's dropped KeyboardInterrupt rather than closing it (the loop's own kernels
+    load before the writer starts, under a full hold)."""
 
     def __enter__(self):
         import signal
         import threading
 
-        self._on = threading.current_thread() is threading.main_thread()
-        if self._on:
-            self._got: list[int] = []
-            self._old = {}
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                old = signal.signal(sig, lambda n, _frame: self._got.append(n))
-                self._old[sig] = signal.SIG_DFL if old is None else old
+        self._held = threading.current_thread() is threading.main_thread()
+        if self._held:
+            self._old = signal.pthread_sigmask(signal.SIG_BLOCK,
+                                               {signal.SIGINT, signal.SIGTERM})
         return self
 
     def __exit__(self, *exc):
-        if self._on:
+        if self._held:
             import signal
 
-            for sig, old in self._old.items():
-                signal.signal(sig, old)
-            if self._got:
-                signal.raise_signal(self._got[0])  # to the handler put back
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
         return False
 
 
