@@ -166,8 +166,10 @@ def test_rotation_log_and_exp_invert_each_other():
         N.rot_log(R, out, 0)
         np.testing.assert_allclose(out, log_so3(R), atol=1e-7)
         T = np.eye(4)
+        T[:3, :3] = exp_so3(rng.normal(size=3))  # exp([w]) applied on the left of any R
+        R0 = T[:3, :3].copy()
         N.rot_exp_left(*w, T)
-        np.testing.assert_allclose(T[:3, :3], R, atol=1e-12)
+        np.testing.assert_allclose(T[:3, :3], R @ R0, atol=1e-12)
 
 
 # -- whole runs -------------------------------------------------------------------------------

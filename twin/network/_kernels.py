@@ -37,9 +37,9 @@ Architectures (``NP_ARCH``):
   input energy it has received, by taking out the velocity along ``F_s``; the master's
   (impedance type) keeps the energy it displays within the slave's input energy it has
   received, by a damper on its velocity.  Drift is corrected as in ``wave``, inside what
-  the controller then passes.  The F/T reading goes into the slave's port through a
-  deadband (``NP_DEADBAND``): its noise, times a velocity, would otherwise be taken for an
-  energy flow and cost the slave its motion.
+  the controller then passes.  The controllers may see the F/T reading through a deadband
+  (``NP_DEADBAND``, 0 by default); the port, its energies and the log always see the
+  sensed wrench.
 
 The packets (rows of a ring buffer per direction, ``PW`` floats):
 master to slave: [hold, T (16, the mapped pose), u_m or xd_m (6), energy, t sent];
@@ -143,9 +143,18 @@ def rot_exp_left(w0, w1, w2, R):
     if th < 1e-12:
         return
     s, c = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
-    K = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    E = np.eye(3) + s * K + c * np.dot(K, K)
-    R[:3, :3] = np.dot(E, np.ascontiguousarray(R[:3, :3]))
+    # E = I + s K + c K^2 with K = [w]x, K^2 = w w^T - |w|^2 I; then R <- E R, column by
+    # column (no array to allocate: wave and tdpa integrate every tick)
+    e00, e11, e22 = 1.0 - c * (w1 * w1 + w2 * w2), 1.0 - c * (w0 * w0 + w2 * w2), \
+        1.0 - c * (w0 * w0 + w1 * w1)
+    e01, e10 = c * w0 * w1 - s * w2, c * w0 * w1 + s * w2
+    e02, e20 = c * w0 * w2 + s * w1, c * w0 * w2 - s * w1
+    e12, e21 = c * w1 * w2 - s * w0, c * w1 * w2 + s * w0
+    for j in range(3):
+        a, b, d = R[0, j], R[1, j], R[2, j]
+        R[0, j] = e00 * a + e01 * b + e02 * d
+        R[1, j] = e10 * a + e11 * b + e12 * d
+        R[2, j] = e20 * a + e21 * b + e22 * d
 
 
 @njit

@@ -27,8 +27,9 @@ from .channel import Link, schedule
 #: * ``wave_b_rot`` (N m s/rad): 0.1, an ESTIMATE bounded by the master's wrist: its
 #:   orientation is read in steps of 4.4 mrad (the roll's 1440 counts), so b_rot times
 #:   that rate is a moment, and the renderer scales the whole wrench down when one motor
-#:   would saturate; at 10 N m s/rad (``wave_b`` times (0.1 m)^2) the moments took the
-#:   displayed contact force down to 8 % of the sensed one (measured, contact, no delay).
+#:   would saturate; at 10 N m s/rad (the then ``wave_b``, 1000, times (0.1 m)^2) the
+#:   moments took the displayed contact force down to 8 % of the sensed one (measured,
+#:   contact, no delay).
 #: * ``wave_filter_hz``: the received wave's first-order low-pass, an ESTIMATE: 20 Hz, above
 #:   the operator's motion (a few Hz) and below the 50-80 rad/s of the slave's PD, where
 #:   reflections between mismatched impedances ring.

@@ -35,16 +35,9 @@ __all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path"]
 CLOCK_MONOTONIC = 1
 
 
-@intrinsic
-def ccall(typingctx, fnaddr, args):
-    """Call the C function at ``fnaddr`` (an integer) with the tuple ``args`` (ints, floats);
-    the return value, if any, is discarded."""
-    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
-        return None
-    argtys = tuple(args)
-    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
-        return None
-
+def _call_codegen(argtys, returns_int):
+    """The codegen of a call by address with ``argtys`` (ints widened to 64 bits, floats to
+    doubles), returning void or a 64-bit integer."""
     def codegen(context, builder, signature, llargs):
         addr, tup = llargs
         vals, lltys = [], []
@@ -60,41 +53,40 @@ def ccall(typingctx, fnaddr, args):
                     v = ext(v, ir.IntType(64))
                 lltys.append(ir.IntType(64))
             vals.append(v)
-        fnty = ir.FunctionType(ir.VoidType(), lltys)
-        builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
-        return context.get_dummy_value()
+        fnty = ir.FunctionType(ir.IntType(64) if returns_int else ir.VoidType(), lltys)
+        ret = builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
+        return ret if returns_int else context.get_dummy_value()
 
-    return types.void(fnaddr, args), codegen
+    return codegen
+
+
+def _scalar_args(fnaddr, args):
+    """The argument types of a call by address, or None if it cannot be made."""
+    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
+        return None
+    argtys = tuple(args)
+    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
+        return None
+    return argtys
+
+
+@intrinsic
+def ccall(typingctx, fnaddr, args):
+    """Call the C function at ``fnaddr`` (an integer) with the tuple ``args`` (ints, floats);
+    the return value, if any, is discarded."""
+    argtys = _scalar_args(fnaddr, args)
+    if argtys is None:
+        return None
+    return types.void(fnaddr, args), _call_codegen(argtys, False)
 
 
 @intrinsic
 def ccall_i64(typingctx, fnaddr, args):
     """:func:`ccall` of a C function that returns a 64-bit integer, returned."""
-    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
+    argtys = _scalar_args(fnaddr, args)
+    if argtys is None:
         return None
-    argtys = tuple(args)
-    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
-        return None
-
-    def codegen(context, builder, signature, llargs):
-        addr, tup = llargs
-        vals, lltys = [], []
-        for i, t in enumerate(argtys):
-            v = builder.extract_value(tup, i)
-            if isinstance(t, types.Float):
-                if t.bitwidth != 64:
-                    v = builder.fpext(v, ir.DoubleType())
-                lltys.append(ir.DoubleType())
-            else:
-                if t.bitwidth < 64:
-                    ext = builder.sext if t.signed else builder.zext
-                    v = ext(v, ir.IntType(64))
-                lltys.append(ir.IntType(64))
-            vals.append(v)
-        fnty = ir.FunctionType(ir.IntType(64), lltys)
-        return builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
-
-    return types.int64(fnaddr, args), codegen
+    return types.int64(fnaddr, args), _call_codegen(argtys, True)
 
 
 if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through ctypes

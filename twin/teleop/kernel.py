@@ -907,7 +907,7 @@ def _user_status(t, ls, ev, side, status):
 
 
 @njit
-def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub):
+def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub, ts):
     """The compiled controllers' commands into ``tk`` (``uf``: their callbacks' addresses,
     0 for a side of the built-in's; ``ub``: their observation and output buffers), checked
     as the Python path checks them (TeleopLoop._set_commands)."""
@@ -953,8 +953,7 @@ def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub):
         tk[TK_PRODUCED] = 0.0
         tk[TK_RAISED] = 1.0
     elif lp[LP_DEADLINE] > 0.0 and tk[TK_PRODUCED] != 0.0:
-        ts = np.empty(2, np.int64)
-        if _clock(fn, ts) - xio[XIO_T0] > lp[LP_DEADLINE]:
+        if _clock(fn, ts) - xio[XIO_T0] > lp[LP_DEADLINE]:  # ts: the block's clock scratch
             tk[TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
 
 
@@ -971,7 +970,7 @@ def run_block_user(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
     for k in range(n):
         _open(sc, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, noise, ev, flt,
               tk, xio, net)
-        ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub)
+        ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub, sc[20])
         _close(sc, k, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, op, push, wd, rows, ev,
                flt, tk, xio, net)
     return n
