@@ -3,7 +3,6 @@ against their schemas, interrupted, killed and cut runs, format-1 files, validat
 
 from __future__ import annotations
 
-import gc
 import os
 import signal
 import struct
@@ -630,18 +629,12 @@ def test_ctrl_c_during_close_waits_for_the_finished_file(tmp_path, monkeypatch):
 def test_sigterm_ends_the_run_as_interrupted(tmp_path):
     path = tmp_path / "a.mcap"
     rows = golden_rows("idle")
-    with RunLogger(tmp_path / "warm.mcap") as log:  # the codec's kernels loaded (or compiled)
-        log.write_block(rows[:50])                  # before the signal, not while it lands
-    gc.collect()  # no finaliser of an earlier test's compiled objects runs as it lands
-    # the signal to this thread (raise_signal), unblocked: a process-directed kill, in a
-    # pytest worker with threads of its own, crashed the worker three times in nine suites
-    # (the signal pending until after the logger had put SIG_DFL back)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
     with pytest.raises(SystemExit) as info:
         with RunLogger(path) as log:
             log.write_block(rows[:50])
+            # the logger owns SIGTERM (a handler another test left, Ray's, once took it)
             assert signal.getsignal(signal.SIGTERM) == log._on_signal
-            signal.raise_signal(signal.SIGTERM)
+            os.kill(os.getpid(), signal.SIGTERM)
             for s in range(50, len(rows), 50):
                 log.write_block(rows[s:s + 50])
     assert info.value.code == 128 + signal.SIGTERM

@@ -436,3 +436,20 @@ def test_metrics_in_memory_equal_the_log_s(name, tmp_path):
     assert {k: v for k, v in s_mem.items() if k not in timing} == \
         {k: v for k, v in s_log.items() if k not in timing}
 
+
+
+def test_ray_leaves_this_processs_signal_handlers_as_they_were():
+    """ray.init installs a SIGTERM handler of its own (exit code 15) that outlives
+    ray.shutdown; the sweep puts the process's handlers back."""
+    import signal
+
+    from twin.sweep.runner import _connect
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    ray, _, started = _connect(None, 1)
+    try:
+        assert {s: signal.getsignal(s) for s in before} == before
+    finally:
+        if started:
+            ray.shutdown()
+    assert {s: signal.getsignal(s) for s in before} == before

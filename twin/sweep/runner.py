@@ -240,6 +240,7 @@ def _connect(address: str | None, workers: int | None):
     opts = dict(include_dashboard=False, logging_level=_RAY_LOGGING, log_to_driver=False,
                 configure_logging=True)
     started = False
+    kept = _own_signal_handlers()
     if ray.is_initialized():
         cpus = int(ray.cluster_resources().get("CPU", 1))
         n = min(workers, cpus) if workers else cpus
@@ -257,7 +258,30 @@ def _connect(address: str | None, workers: int | None):
         cpus = int(ray.cluster_resources().get("CPU", 1))
         n = min(workers, cpus) if workers else cpus
     logging.getLogger("ray").setLevel(_RAY_LOGGING)
+    _put_back(kept)
     return ray, max(1, n), started
+
+
+def _own_signal_handlers() -> dict:
+    """This process's SIGINT and SIGTERM handlers (main thread only, else none)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _put_back(kept: dict) -> None:
+    """The handlers ``ray.init`` replaced, put back: its driver's SIGTERM handler exits with
+    code 15 and stays after ``ray.shutdown``, so the twin's own handling (the CLI's 143 and
+    "interrupted (SIGTERM)", a log that records it) would be lost for the rest of the
+    process (seen: the log's SIGTERM test, run after the sweep tests in one worker)."""
+    import signal
+
+    for sig, handler in kept.items():
+        if handler is not None and signal.getsignal(sig) is not handler:
+            signal.signal(sig, handler)
 
 
 def run_sweep(spec: Spec, out: Path, workers: int | None = None, address: str | None = None,
