@@ -576,6 +576,27 @@ def test_keyboard_interrupt_in_the_block_leaves_a_finished_file_saying_interrupt
     assert run.events()[-1] == (0.5, "warning", "run interrupted: KeyboardInterrupt")
 
 
+class _InterruptedScene:
+    """A scene whose bytes are asked for while the logger starts: an interruption there."""
+
+    def __bytes__(self):
+        raise KeyboardInterrupt
+
+
+def test_an_interruption_while_the_logger_starts_leaves_a_file_saying_so(tmp_path):
+    """A SIGTERM or Ctrl-C between the file's creation and the first block (the logger's
+    kernels load meanwhile: under load, past the half second the CLI's SIGTERM test waits)
+    finishes the file with a ``run_end`` saying interrupted, no rows: never a file without
+    one (it was: the test saw a KeyError)."""
+    path = tmp_path / "a.mcap"
+    with pytest.raises(KeyboardInterrupt):
+        RunLogger(path, scene=_InterruptedScene())
+    run = read_run(path)
+    assert run.complete and run.status == "interrupted"
+    assert run.metadata["run_end"]["rows"] == 0 and run.metadata["run_end"]["t_end"] == 0.0
+    assert run.metadata["run_end"]["reason"] == "KeyboardInterrupt"
+
+
 needs_default_sigint = pytest.mark.skipif(
     signal.getsignal(signal.SIGINT) is not signal.default_int_handler,
     reason="SIGINT is handled by someone else here")

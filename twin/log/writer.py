@@ -272,16 +272,16 @@ class RunLogger:
             writer.add_metadata("scenario", scenario)
             if scene_id is not None:  # before every block: a viewer has it from the start
                 writer.write_chunk([(scene_id, 0, bytes(scene))])
-        except BaseException:
-            writer.close()
+        except BaseException as e:
+            _end_unstarted(writer, e)
             raise
         try:
             encoder = codec.BlockEncoder(layout, search_every)
             chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate,
                                   list(zip(derived, derived_ids, strict=True)), derived_every)
             _warm_up(layout, fox, ticks_id, fox_ids, self._rate, search_every)
-        except BaseException:
-            writer.close()
+        except BaseException as e:
+            _end_unstarted(writer, e)
             raise
         self._thread = threading.Thread(
             target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
@@ -692,6 +692,19 @@ class _ChunkBuilder:
                                    f"{len(t_ns)} published rows")
             out.extend((cid, tn, bytes(b)) for tn, b in zip(t_ns, msgs, strict=True))
         return out
+
+
+def _end_unstarted(writer: McapWriter, exc: BaseException) -> None:
+    """Finish the file of a logger whose start-up failed or was interrupted (a SIGTERM or
+    Ctrl-C while its kernels load: under load that takes a while): its ``run_end`` says
+    so, with no rows, so that no file is left without one."""
+    try:
+        status = "error" if isinstance(exc, Exception) else "interrupted"
+        writer.add_metadata("run_end", encode_metadata("run_end", {
+            "status": status, "reason": _describe_exception(exc), "t_end": 0.0, "rows": 0}))
+        writer.finish()
+    finally:
+        writer.close()  # finished or not, the descriptor goes
 
 
 def _describe_exception(exc: BaseException) -> str:
