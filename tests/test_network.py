@@ -115,6 +115,38 @@ def test_the_wave_transformation_round_trips_and_each_port_is_lossless():
         np.testing.assert_allclose(v2, v, rtol=1e-12, atol=1e-12)
 
 
+def test_a_matched_slave_port_reflects_nothing_of_free_motion_and_only_dissipates():
+    """Impedance matching (Niemeyer and Slotine 2004): the slave's port force into the wave
+    is ``F_w = F + m b xd``.  The port stays lossless in ``F_w``, the matching damper only
+    takes energy out (``m b xd^2``), and with ``m = 1`` a slave that meets no force sends
+    no wave back (``v = 0``), where an unmatched one returns the whole wave (``v = u``):
+    the echo that rang round the loop at 500 ms (docs/network.md, Findings)."""
+    rng = np.random.default_rng(3)
+    b = np.r_[[1000.0] * 3, [10.0] * 3]
+    xd, v = np.empty(6), np.empty(6)
+    for m, m_rot in ((1.0, 1.0), (1.0, 0.5), (0.3, 2.0)):
+        p = _np()
+        p[N.NP_MATCH], p[N.NP_MATCH_ROT] = m, m_rot
+        mb = np.r_[[m] * 3, [m_rot] * 3] * b
+        for _ in range(20):
+            u, F = rng.normal(size=6), rng.normal(size=6)
+            N.wave_slave(p, u, F, xd, v)
+            Fw = F + mb * xd
+            np.testing.assert_allclose(xd, (np.sqrt(2 * b) * u - Fw) / b, rtol=1e-12,
+                                       atol=1e-12)
+            np.testing.assert_allclose(v, u - np.sqrt(2 / b) * Fw, rtol=1e-12, atol=1e-12)
+            wave_in = 0.5 * (u @ u - v @ v)
+            assert Fw @ xd == pytest.approx(wave_in, rel=1e-9, abs=1e-12)
+            assert F @ xd == pytest.approx(wave_in - xd @ (mb * xd), rel=1e-9, abs=1e-12)
+    u, free = rng.normal(size=6), np.zeros(6)
+    for m, reflected in ((1.0, np.zeros(6)), (0.0, u)):
+        p = _np()
+        p[N.NP_MATCH] = p[N.NP_MATCH_ROT] = m
+        N.wave_slave(p, u, free, xd, v)
+        np.testing.assert_allclose(v, reflected, atol=1e-15)
+    np.testing.assert_allclose(xd, np.sqrt(2 / b) * u, rtol=1e-12)  # unmatched: all of it
+
+
 def test_a_receiver_never_lets_out_more_wave_energy_than_was_sent():
     p = _np()
     ns = np.zeros(N.NS_SIZE)
@@ -210,12 +242,40 @@ def test_tdpa_stays_passive_and_stable_where_direct_goes_unstable():
     assert e_t.min() > -1e-3 and s_t["watchdog_trips"] == 0 and f_t < 30.0
 
 
-def test_wave_is_passive_through_half_a_second_of_delay_loss_and_jitter():
-    _, rows = _run("contact", ["architecture=wave", "delay_ms=500", "loss=0.1",
+def test_wave_is_passive_and_stable_through_half_a_second_of_delay_loss_and_jitter():
+    """Contact at 500 ms round trip with 10 % loss in bursts and 5 ms jitter: passive (the
+    energy-limited receivers) and stable (the matched slave port; without the match the
+    press swings and trips the watchdog, the next test)."""
+    s, rows = _run("contact", ["architecture=wave", "delay_ms=500", "loss=0.1",
                                "jitter_ms=5", "burst=3"])
     assert _col(rows, "/network", "energy")[:, 0].min() >= -1e-9
+    assert s["network"]["stable"] and s["watchdog_trips"] == 0, s["network"]["stability"]
     age = _col(rows, "/network", "age", 2)
     assert np.nanmin(age[1000:]) >= 0.25 - 1e-9  # nothing arrives before the one-way delay
+
+
+def test_tdpa_moves_the_slave_by_the_master_s_motion_between_the_packets_it_gets():
+    """tdpa's slave takes the master's motion from the poses of consecutive packets, on the
+    tick one arrives: a packet lost or dropped as late loses no motion, one held for ticks
+    repeats none.  Without drift correction the slave's command ends where it ends over an
+    ideal channel, but for what the passivity controllers took out (here ~0.1 mJ); applying
+    the held packet's twist each tick instead ended 19 mm away (measured)."""
+    c = L.column("/slave/pose_cmd", "pose.position")
+    end = {}
+    for tag, extra in (("ideal", []), ("lossy", ["loss=0.1", "jitter_ms=5"])):
+        _, rows = _run("free-motion", ["architecture=tdpa", "delay_ms=50", "duration=10",
+                                       "feedback=true", "drift_gain=0"] + extra)
+        end[tag] = rows[-1, c:c + 3]
+    assert np.linalg.norm(end["lossy"] - end["ideal"]) < 0.4e-3
+
+
+def test_an_unmatched_wave_port_rings_in_contact_at_half_a_second():
+    """The reason for the default ``wave_match``: the same press at 500 ms, the slave's
+    port unmatched, swings until the watchdog trips (passive all the same)."""
+    s, rows = _run("contact", ["architecture=wave", "delay_ms=500", "wave_match=0",
+                               "wave_match_rot=0"])
+    assert _col(rows, "/network", "energy")[:, 0].min() >= -1e-9
+    assert not s["network"]["stable"] and s["watchdog_trips"] >= 1
 
 
 @pytest.mark.parametrize("arch", ["direct", "wave", "tdpa"])

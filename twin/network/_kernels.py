@@ -18,8 +18,10 @@ Architectures (``NP_ARCH``):
   characteristic impedance ``b`` (``NP_B`` translation, ``NP_B_ROT`` rotation):
   ``u = (b xd + F) / sqrt(2b)`` travels forward, ``v = (b xd - F) / sqrt(2b)`` back.  The
   master computes ``F_m = b xd_m - sqrt(2b) v_m`` and sends ``u_m = sqrt(2b) xd_m - v_m``;
-  the slave computes ``xd_s = (sqrt(2b) u_s - F_s) / b`` and sends
-  ``v_s = u_s - sqrt(2/b) F_s``.  Each port is then lossless: ``F . xd = (u^2 - v^2) / 2``.
+  the slave computes ``xd_s = (sqrt(2b) u_s - F_w) / b`` and sends
+  ``v_s = u_s - sqrt(2/b) F_w``, ``F_w = F_s + m b xd_s`` with a matching damper of ``m``
+  times the impedance (``NP_MATCH``, ``NP_MATCH_ROT``: ``wave_slave``).  Each port is then
+  lossless, ``F . xd = (u^2 - v^2) / 2`` (the slave's in ``F_w``; its damper dissipates).
   The received wave is low-pass filtered (``NP_A_WAVE``; a first-order filter of unit DC gain
   passes no more wave energy than it gets) against the reflections that an impedance
   mismatch sends round the loop, and limited so that a receiver never lets out more wave
@@ -30,10 +32,11 @@ Architectures (``NP_ARCH``):
   the slave's velocity, with the part along ``F_s`` that would put energy out removed.
 * ``ARCH_TDPA``: the time-domain passivity approach for a delayed network (Hannaford and
   Ryu 2002; Ryu, Kwon and Hannaford 2004; in the position-force form for a time-varying
-  delay of Ryu, Artigas and Preusche 2010).  Position (velocity) forward, force back, as
-  ``direct``; each side observes its port's input and output energy and sends its input
-  energy in the packets.  The slave's
-  passivity controller (admittance type) keeps its output energy within the master's
+  delay of Ryu, Artigas and Preusche 2010).  Position forward, force back, as ``direct``
+  (the slave moves by the master's motion between consecutive packets' poses, on the tick
+  one arrives: ``twin.network.sides.slave_port``); each side observes its port's input and
+  output energy and sends its input energy in the packets.  The slave's passivity
+  controller (admittance type) keeps its output energy within the master's
   input energy it has received, by taking out the velocity along ``F_s``; the master's
   (impedance type) keeps the energy it displays within the slave's input energy it has
   received, by a damper on its velocity.  Drift is corrected as in ``wave``, inside what
@@ -59,8 +62,8 @@ ARCHITECTURES = {"direct": ARCH_DIRECT, "wave": ARCH_WAVE, "tdpa": ARCH_TDPA}
 
 # -- parameters ``np_`` (float64) ---------------------------------------------------------------
 (NP_ARCH, NP_B, NP_B_ROT, NP_A_VEL, NP_A_WAVE, NP_DRIFT, NP_R2, NP_KF, NP_KM, NP_DT,
- NP_M_EVERY, NP_S_EVERY, NP_DEADBAND) = range(13)
-NP_SIZE = 13
+ NP_M_EVERY, NP_S_EVERY, NP_DEADBAND, NP_MATCH, NP_MATCH_ROT) = range(15)
+NP_SIZE = 15
 
 # -- state ``ns`` (float64) ---------------------------------------------------------------------
 NS_TM_PREV = 0  # 16: the master's mapped pose last tick
@@ -90,7 +93,9 @@ NS_SENT_M = 103  # newest packet the master has written (-1 none)
 NS_SENT_S = 104  # newest packet the slave has written
 NS_STARTED = 105  # the master's first pose is in NS_TM_PREV
 NS_HAVE = 106  # the master holds a wrench to render
-NS_SIZE = 107
+NS_TLAST = 107  # 16: tdpa: the pose of the newest master packet the slave has had
+NS_TLAST_SET = 123  # tdpa: NS_TLAST holds one
+NS_SIZE = 124
 
 PW = 32  # floats per packet
 (PM_HOLD, PM_T, PM_X, PM_E, PM_TIME) = (0, 1, 17, 23, 24)
@@ -210,13 +215,20 @@ def wave_master(np_, xd, v, F, u):
 
 @njit
 def wave_slave(np_, u, F, xd, v):
-    """Slave port: velocity ``xd = (sqrt(2b) u - F) / b`` and returning wave
-    ``v = u - sqrt(2/b) F`` from the forward wave ``u`` and the force ``F`` it puts on."""
+    """Slave port: velocity ``xd = (sqrt(2b) u - F_w) / b`` and returning wave
+    ``v = u - sqrt(2/b) F_w`` from the forward wave ``u`` and the port force
+    ``F_w = F + m b xd``: the force ``F`` the slave puts on, plus a matching damper of
+    ``m`` times the impedance (``NP_MATCH`` translation, ``NP_MATCH_ROT`` rotation;
+    Niemeyer and Slotine 2004, impedance matching).
+    Solved for ``xd``: ``xd = (sqrt(2b) u - F) / ((1 + m) b)``.  The port stays lossless in
+    ``F_w``; the damper takes ``m b xd^2`` out.  With ``m = 1`` a slave that meets no force
+    returns no wave (``v = 0``): free motion sends no echo back round the loop."""
     for i in range(6):
+        m = np_[NP_MATCH] if i < 3 else np_[NP_MATCH_ROT]
         b = wave_b(np_, i)
         r = math.sqrt(2.0 * b)
-        xd[i] = (r * u[i] - F[i]) / b
-        v[i] = u[i] - 2.0 * F[i] / r
+        xd[i] = (r * u[i] - F[i]) / ((1.0 + m) * b)
+        v[i] = u[i] - 2.0 * (F[i] + m * b * xd[i]) / r
 
 
 @njit

@@ -33,6 +33,15 @@ from .channel import Link, schedule
 #: * ``wave_filter_hz``: the received wave's first-order low-pass, an ESTIMATE: 20 Hz, above
 #:   the operator's motion (a few Hz) and below the 50-80 rad/s of the slave's PD, where
 #:   reflections between mismatched impedances ring.
+#: * ``wave_match``: the slave's matching damper in units of ``wave_b`` (Niemeyer and
+#:   Slotine 2004), 1: matched, tuned here.  Unmatched, a slave meeting no force returns
+#:   the whole wave and the echo runs round the loop: at 500 ms round trip the press swung
+#:   until the watchdog tripped in every contact channel; matched, every contact cell of
+#:   the study is stable to 500 ms (docs/network.md, Findings).
+#: * ``wave_match_rot``: the same for rotation, in units of ``wave_b_rot``: 0.5, tuned
+#:   here.  Fully matched, the rotational drag at the operator's 60 deg/s held the roll
+#:   motor (1.5 mN m through its D/A) at its limit in every free-motion cell; of
+#:   {0, 0.3, 0.5, 1}, 0.5 was stable in every study cell but free motion at 500 ms.
 #: * ``drift_gain`` (1/s): 1/s, an ESTIMATE: the drift decays in ~1 s, slower than the
 #:   operator's motion so that it does not fight the waves.
 #: * ``velocity_filter_hz``: wave's low-pass of the master's velocity, an ESTIMATE: 20 Hz
@@ -56,6 +65,8 @@ class NetworkConfig:
     wave_b: float = 500.0
     wave_b_rot: float = 0.1
     wave_filter_hz: float = 20.0
+    wave_match: float = 1.0
+    wave_match_rot: float = 0.5
     drift_gain: float = 1.0
     velocity_filter_hz: float = 20.0
     tdpa_deadband: float = 0.0
@@ -71,7 +82,8 @@ class NetworkConfig:
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{key}: must be a finite value > 0, got {v!r}")
-        for key in ("wave_filter_hz", "drift_gain", "velocity_filter_hz", "tdpa_deadband"):
+        for key in ("wave_filter_hz", "wave_match", "wave_match_rot", "drift_gain",
+                    "velocity_filter_hz", "tdpa_deadband"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{key}: must be a finite value >= 0, got {v!r}")
@@ -92,7 +104,8 @@ class NetworkConfig:
                "backward": link(self.backward)}
         if self.architecture == "wave":
             out.update(wave_b=self.wave_b, wave_b_rot=self.wave_b_rot,
-                       wave_filter_hz=self.wave_filter_hz, drift_gain=self.drift_gain)
+                       wave_filter_hz=self.wave_filter_hz, wave_match=self.wave_match,
+                       wave_match_rot=self.wave_match_rot, drift_gain=self.drift_gain)
         elif self.architecture == "tdpa":
             out.update(drift_gain=self.drift_gain, tdpa_deadband=self.tdpa_deadband)
         return out
@@ -120,6 +133,7 @@ class NetworkConfig:
         p[N.NP_DT] = dt
         p[N.NP_M_EVERY], p[N.NP_S_EVERY] = fwd.every, back.every
         p[N.NP_DEADBAND] = self.tdpa_deadband
+        p[N.NP_MATCH], p[N.NP_MATCH_ROT] = self.wave_match, self.wave_match_rot
         s = np.zeros(N.NS_SIZE)
         s[N.NS_TSD:N.NS_TSD + 16] = np.asarray(T_start, float).ravel()
         s[N.NS_TGIVEN:N.NS_TGIVEN + 16] = np.asarray(T_start, float).ravel()
@@ -154,6 +168,7 @@ def from_params(p: dict) -> NetworkConfig:
     return NetworkConfig(architecture=p["architecture"], forward=link("m2s"),
                          backward=link("s2m"),
                          wave_b=p["wave_b"], wave_b_rot=p["wave_b_rot"],
-                         wave_filter_hz=p["wave_filter_hz"], drift_gain=p["drift_gain"],
+                         wave_filter_hz=p["wave_filter_hz"], wave_match=p["wave_match"],
+                         wave_match_rot=p["wave_match_rot"], drift_gain=p["drift_gain"],
                          velocity_filter_hz=p["velocity_filter_hz"],
                          tdpa_deadband=p["tdpa_deadband"])

@@ -55,6 +55,8 @@ from ._kernels import (
     NS_SENT_S,
     NS_STARTED,
     NS_TGIVEN,
+    NS_TLAST,
+    NS_TLAST_SET,
     NS_TM_PREV,
     NS_TSD,
     NS_UF,
@@ -273,15 +275,27 @@ def slave_port(net, tick, t, tripped, T_cmd):
         small = math.sqrt(wdot(1.0 / r2, F, F)) < np_[NP_DEADBAND]
         for i in range(6):
             Fc[i] = 0.0 if small else F[i]
+        new = ns[NS_ARR + 1] != 0.0
+        T_last = _mat(ns, NS_TLAST)
         if hold:
             for i in range(6):
                 xd[i] = 0.0
         else:
             drift_correction(np_, T_goal, Tsd, Fc, c)
-            for i in range(6):
-                c[i] += pkt[PM_X + i]
+            if new and ns[NS_TLAST_SET] != 0.0:
+                # the master's motion since the packet before, on the tick it arrives: a
+                # packet lost, dropped as late or held for ticks neither loses nor repeats
+                # motion (its twist, applied while held, did), so only what the passivity
+                # controller takes out is left for the drift correction
+                moved = net[9]
+                twist_between(T_goal, T_last, dt, moved)
+                for i in range(6):
+                    c[i] += moved[i]
             budget = pkt[PM_E] - ns[NS_EOUT_S]  # the master's input energy, less ours out
             ns[NS_DISS + 1] += limit_output(budget, dot6(Fc, c), dt, c, Fc, 1.0 / r2, xd)
+        if new and h >= 0:  # also while holding: motion then is dropped, not caught up at once
+            T_last[:, :] = T_goal
+            ns[NS_TLAST_SET] = 1.0
         row[PS_HAVE] = 1.0
         for i in range(6):
             row[PS_W + i] = -Fc[i]
