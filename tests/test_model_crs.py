@@ -368,3 +368,34 @@ def test_random_actuation_is_warning_free_finite_and_deterministic(model):
     np.testing.assert_array_equal(q1, q2)
     # It really moved (about a radian or more on most joints), so the test exercised something.
     assert np.ptp(q1, axis=0).max() > 1.0
+
+
+@pytest.mark.parametrize("where", ["scene", "alone"])
+def test_the_gravity_model_is_mj_rne_at_zero_velocity(where):
+    """The slave's gravity feed-forward (twin.sim.gravity.slave_gravity: the arm's own chain
+    of bodies out of the model) against MuJoCo's bias forces at rest, mj_rne, on the whole
+    scene (the arm under a prefix, beside the master) and on the arm's file alone, at
+    random angles over the full turn: the same mass model to rounding."""
+    from twin.sim.gravity import SlaveGravity
+    from twin.sim.scene import Scene
+
+    if where == "scene":
+        scene = Scene.load(hand_mass=0.3)
+        m, sim = scene.model, scene.slave
+        g = SlaveGravity(m, prefix=sim.prefix)
+    else:
+        g = SlaveGravity()
+        m, sim = g.model, g.sim
+    d = mujoco.MjData(m)
+    res = np.zeros(m.nv)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        d.qpos[:] = m.qpos0
+        d.qpos[sim.qpos_adr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_rne(m, d, 0, res)
+        want = res[sim.dof_adr]
+        assert np.abs(want[1:3]).max() > 1.0  # the shoulder and elbow carry the arm: N m
+        np.testing.assert_allclose(g(q), want, rtol=0, atol=1e-13 * np.abs(want).max())

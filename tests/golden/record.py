@@ -11,7 +11,11 @@ and writes the same keys in the same layout (the ``/tf`` of the two moving frame
 stamps that nothing reads.
 
 History: 563e1c4 (format 1, the Python loop); the F/T sensor's whole counts and the
-rendered force's start at the first tared sample (every topic downstream of /slave/wrench).
+rendered force's start at the first tared sample (every topic downstream of /slave/wrench);
+the slave's gravity feed-forward by the arm's own chain instead of mj_rne on the whole scene
+(the same equation in another order of floating-point operations: every slave topic and
+what follows from it changed, by at most 1.1e-13 relative to max(1, |value|), measured
+before re-recording; no count of any encoder changed).
 
     python tests/golden/record.py [CASE ...]
 """

@@ -3,17 +3,17 @@ simulation state.
 
 A controller may know its robot's mass model, as a real one does from identification or
 CAD; it must not read the simulator's state.  These models evaluate gravity torques at the
-angles the controller *measured*, on a private ``MjData`` of the scene's own ``MjModel`` (no
-second model): the measured angles go into its ``qpos``, ``qvel`` stays zero, and
-``mj_kinematics`` + ``mj_comPos`` + ``mj_rne`` give the generalised gravity forces (the bias
-``qfrc_bias`` at zero velocity).  The kernels call MuJoCo's C functions (twin.sim._mjc), so
-the compiled loop and the Python classes share them.
+angles the controller *measured*, from the scene's own ``MjModel`` (no second model): its
+bodies' frames, hinges, masses and centres of mass.
 
 Kernels:
 
-* ``slave_gravity(fn, gsd, q, tau)``: ``gsd`` = (model address, scratch data address,
-  scratch qpos view, slave qpos addresses (6,), slave dof addresses (6,), result (nv,));
-  writes the six joint torques (N m) holding the arm (tool included) at ``q``.
+* ``slave_gravity(fn, gsd, q, tau)``: the six joint torques (N m) holding the arm (tool
+  included) at ``q``, the bias ``qfrc_bias`` at zero velocity, by the arm's own chain
+  (``gsd`` from ``_chain``: its 8 bodies copied out of the model, placed as
+  ``mj_kinematics`` places them, then the gravity moment of each hinge's subtree; within
+  2e-15 of ``mj_rne`` on the scene: test).  0.47 us against 4.6 us for ``mj_kinematics``
+  + ``mj_comPos`` + ``mj_rne`` on a private MjData, which place every body of the scene.
 * ``master_gravity(fn, mgd, geom, q, tau)``: the master's seven motor torques (N m) holding
   its closed loops still at consistent motor angles ``q`` (A1..A7): the passive angles
   closing the loops come from the analytic kinematics, the bias forces ``g`` from
@@ -44,14 +44,79 @@ from .slave import SlaveSim
 
 @njit
 def slave_gravity(fn, gsd, q, tau):
-    m_addr, d_addr, qpos, q_adr, dof_adr, res = gsd
-    for i in range(6):
-        qpos[q_adr[i]] = q[i]
-    ccall(fn[F_KINEMATICS], (m_addr, d_addr))
-    ccall(fn[F_COMPOS], (m_addr, d_addr))
-    ccall(fn[F_RNE], (m_addr, d_addr, 0, res.ctypes.data))  # flg_acc = 0: bias forces
-    for i in range(6):
-        tau[i] = res[dof_adr[i]]
+    """The torques (N m) holding the arm's six hinges at ``q`` against gravity: the
+    generalised gravity force of the arm's bodies, negated (``qfrc_bias`` at zero velocity,
+    as ``mj_rne`` gives it), from the scene's own mass model (``SlaveGravity`` copies the
+    bodies' frames, hinges, masses and centres of mass out of the MjModel).  The arm's
+    bodies only: MuJoCo's kinematics would place every body of the scene (25) for the six
+    the arm has.  Per body k, parent first: ``R_k = R_parent Rl_k``, ``p_k = p_parent +
+    R_parent pos_k``; a hinge turns the body about its axis through its anchor by
+    ``q - qpos0`` (as mj_kinematics does); then ``tau_j = -a_j . ((S_j - M_j x_j) x g)``
+    with ``M_j``, ``S_j`` the mass and the first moment of the bodies the hinge carries,
+    ``x_j`` its anchor and ``a_j`` its axis in the world (test: against mj_rne)."""
+    (parent, Rl, pos, jnt, jaxis, jpos, qpos0, mass, ipos, R0, p0, g, R, p, com, anchor,
+     axis, M, S) = gsd
+    nb = parent.size
+    for k in range(nb):
+        par = parent[k]
+        for i in range(3):
+            for c in range(3):
+                acc = 0.0
+                for e in range(3):
+                    acc += (R0[i, e] if par < 0 else R[par, i, e]) * Rl[k, e, c]
+                R[k, i, c] = acc
+            acc = p0[i] if par < 0 else p[par, i]
+            for e in range(3):
+                acc += (R0[i, e] if par < 0 else R[par, i, e]) * pos[k, e]
+            p[k, i] = acc
+        j = jnt[k]
+        if j >= 0:
+            # world anchor and axis, then the body turned about the local axis by the angle
+            x, y, z = jaxis[k, 0], jaxis[k, 1], jaxis[k, 2]
+            for i in range(3):
+                anchor[j, i] = p[k, i] + R[k, i, 0] * jpos[k, 0] + R[k, i, 1] * jpos[k, 1] \
+                    + R[k, i, 2] * jpos[k, 2]
+                axis[j, i] = R[k, i, 0] * x + R[k, i, 1] * y + R[k, i, 2] * z
+            th = q[j] - qpos0[j]
+            cth, sth = math.cos(th), math.sin(th)
+            v = 1.0 - cth
+            # Rodrigues: the hinge's rotation in the body's own frame
+            r00, r01, r02 = cth + x * x * v, x * y * v - z * sth, x * z * v + y * sth
+            r10, r11, r12 = y * x * v + z * sth, cth + y * y * v, y * z * v - x * sth
+            r20, r21, r22 = z * x * v - y * sth, z * y * v + x * sth, cth + z * z * v
+            for i in range(3):
+                a0, a1, a2 = R[k, i, 0], R[k, i, 1], R[k, i, 2]
+                R[k, i, 0] = a0 * r00 + a1 * r10 + a2 * r20
+                R[k, i, 1] = a0 * r01 + a1 * r11 + a2 * r21
+                R[k, i, 2] = a0 * r02 + a1 * r12 + a2 * r22
+            for i in range(3):
+                p[k, i] = anchor[j, i] - (R[k, i, 0] * jpos[k, 0] + R[k, i, 1] * jpos[k, 1]
+                                          + R[k, i, 2] * jpos[k, 2])
+        for i in range(3):
+            com[k, i] = p[k, i] + R[k, i, 0] * ipos[k, 0] + R[k, i, 1] * ipos[k, 1] \
+                + R[k, i, 2] * ipos[k, 2]
+    # the bodies each body carries (itself and its subtree), children last
+    for k in range(nb):
+        M[k] = mass[k]
+        for i in range(3):
+            S[k, i] = mass[k] * com[k, i]
+    for k in range(nb - 1, -1, -1):
+        par = parent[k]
+        if par >= 0:
+            M[par] += M[k]
+            for i in range(3):
+                S[par, i] += S[k, i]
+    for k in range(nb):
+        j = jnt[k]
+        if j < 0:
+            continue
+        r0 = S[k, 0] - M[k] * anchor[j, 0]
+        r1 = S[k, 1] - M[k] * anchor[j, 1]
+        r2 = S[k, 2] - M[k] * anchor[j, 2]
+        c0 = r1 * g[2] - r2 * g[1]
+        c1 = r2 * g[0] - r0 * g[2]
+        c2 = r0 * g[1] - r1 * g[0]
+        tau[j] = -(axis[j, 0] * c0 + axis[j, 1] * c1 + axis[j, 2] * c2)
 
 
 @njit
@@ -145,18 +210,66 @@ class SlaveGravity:
     """
 
     def __init__(self, model: mujoco.MjModel | None = None, prefix: str = "") -> None:
-        self.model = load_model(model_path("crs_a465")) if model is None else model
-        self.data = mujoco.MjData(self.model)
-        self.sim = SlaveSim(self.model, self.data, prefix)
+        self.model = m = load_model(model_path("crs_a465")) if model is None else model
+        self.data = d = mujoco.MjData(m)
+        self.sim = SlaveSim(m, d, prefix)
         self.fn = np.array(MJ.table(), dtype=np.uint64)
-        self.kernel_data = (np.uint64(self.model._address), np.uint64(self.data._address),
-                            self.data.qpos, np.ascontiguousarray(self.sim.qpos_adr),
-                            np.ascontiguousarray(self.sim.dof_adr), np.zeros(self.model.nv))
+        self.kernel_data = _chain(m, d, self.sim)
 
     def __call__(self, q: ArrayLike) -> FloatArray:
         tau = np.empty(6)
         slave_gravity(self.fn, self.kernel_data, np.ascontiguousarray(q, dtype=float), tau)
         return tau
+
+
+def _chain(m: mujoco.MjModel, d: mujoco.MjData, sim: SlaveSim) -> tuple:
+    """The arm's bodies out of the model, for ``slave_gravity``: those under the first
+    hinge's body, parents first, each with its parent's index among them (-1: the base,
+    fixed in the world, whose frame ``mj_kinematics`` gives once), its frame in the
+    parent's, its hinge (the arm joint's index 0-5, or -1), mass and centre of mass."""
+    jids = [int(np.where(m.jnt_qposadr == a)[0][0]) for a in sim.qpos_adr]
+    for j in jids:
+        if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ValueError(f"slave joint {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)}"
+                             ": the gravity model takes hinges only")
+    first = int(m.jnt_bodyid[jids[0]])
+    base = int(m.body_parentid[first])
+    bodies = [b for b in range(m.nbody) if _under(m, b, first)]
+    if any(m.body_jntnum[b] > 1 or (m.body_jntnum[b] == 1 and m.body_jntadr[b] not in jids)
+           for b in bodies) or any(m.body_gravcomp[b] != 0 for b in bodies):
+        raise ValueError("the slave's bodies: one arm hinge at most each, no other joint, "
+                         "no gravcomp (the gravity model assumes them)")
+    mujoco.mj_kinematics(m, d)
+    index = {b: i for i, b in enumerate(bodies)}
+    nb = len(bodies)
+    Rl = np.empty((nb, 3, 3))
+    for i, b in enumerate(bodies):
+        r = np.empty(9)
+        mujoco.mju_quat2Mat(r, m.body_quat[b])
+        Rl[i] = r.reshape(3, 3)
+    jnt = np.array([jids.index(int(m.body_jntadr[b])) if m.body_jntnum[b] else -1
+                    for b in bodies], dtype=np.int64)
+    jaxis = np.array([m.jnt_axis[m.body_jntadr[b]] if m.body_jntnum[b] else np.zeros(3)
+                      for b in bodies])
+    jpos = np.array([m.jnt_pos[m.body_jntadr[b]] if m.body_jntnum[b] else np.zeros(3)
+                     for b in bodies])
+    qpos0 = np.array([m.qpos0[a] for a in sim.qpos_adr])
+    f64 = np.float64
+    return (np.array([index.get(int(m.body_parentid[b]), -1) for b in bodies], np.int64),
+            Rl, np.ascontiguousarray(m.body_pos[bodies], f64), jnt, jaxis, jpos, qpos0,
+            np.ascontiguousarray(m.body_mass[bodies], f64),
+            np.ascontiguousarray(m.body_ipos[bodies], f64),
+            d.xmat[base].reshape(3, 3).copy(), d.xpos[base].copy(), m.opt.gravity.copy(),
+            np.zeros((nb, 3, 3)), np.zeros((nb, 3)), np.zeros((nb, 3)), np.zeros((6, 3)),
+            np.zeros((6, 3)), np.zeros(nb), np.zeros((nb, 3)))
+
+
+def _under(m: mujoco.MjModel, b: int, top: int) -> bool:
+    while b > 0:
+        if b == top:
+            return True
+        b = int(m.body_parentid[b])
+    return False
 
 
 class MasterGravity:
