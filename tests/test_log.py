@@ -583,18 +583,35 @@ class _InterruptedScene:
         raise KeyboardInterrupt
 
 
-def test_an_interruption_while_the_logger_starts_leaves_a_file_saying_so(tmp_path):
-    """A SIGTERM or Ctrl-C between the file's creation and the first block (the logger's
-    kernels load meanwhile: under load, past the half second the CLI's SIGTERM test waits)
-    finishes the file with a ``run_end`` saying interrupted, no rows: never a file without
-    one (it was: the test saw a KeyError)."""
+def _sigterm_while_loading(*args):
+    from twin.cli import Terminated
+
+    raise Terminated("SIGTERM")
+
+
+@pytest.mark.parametrize("where", ["scene", "kernels"])
+def test_an_interruption_while_the_logger_starts_leaves_a_file_saying_so(where, tmp_path,
+                                                                         monkeypatch):
+    """A SIGTERM or Ctrl-C between the file's creation and the first block (while the
+    scene is written, or while the logger's kernels load: under load that outlasts the half
+    second the CLI's SIGTERM test waits) finishes the file with a ``run_end`` saying
+    interrupted, no rows, the reason as a run records it: never a file without one (the
+    CLI's test saw a KeyError)."""
+    import twin.log.writer as W
+
     path = tmp_path / "a.mcap"
-    with pytest.raises(KeyboardInterrupt):
-        RunLogger(path, scene=_InterruptedScene())
+    if where == "kernels":  # the CLI's SIGTERM (its Terminated) lands in the warm-up
+        monkeypatch.setattr(W, "_warm_up", _sigterm_while_loading)
+        with pytest.raises(KeyboardInterrupt):
+            RunLogger(path)
+    else:
+        with pytest.raises(KeyboardInterrupt):
+            RunLogger(path, scene=_InterruptedScene())
     run = read_run(path)
     assert run.complete and run.status == "interrupted"
     assert run.metadata["run_end"]["rows"] == 0 and run.metadata["run_end"]["t_end"] == 0.0
-    assert run.metadata["run_end"]["reason"] == "KeyboardInterrupt"
+    assert run.metadata["run_end"]["reason"] == {"kernels": "SIGTERM",
+                                                 "scene": "KeyboardInterrupt"}[where]
 
 
 needs_default_sigint = pytest.mark.skipif(

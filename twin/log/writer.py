@@ -286,8 +286,20 @@ class RunLogger:
         self._thread = threading.Thread(
             target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
             args=(self._shared, writer, encoder, chunk, events_id))
-        self._thread.start()
-        self._closed = False
+        try:
+            # Started with Ctrl-C and SIGTERM blocked, the thread keeps them blocked: the
+            # process's signals go to the loop's thread (whose mask can then hold them,
+            # twin.teleop.run), and one arriving meanwhile is taken on the way out, when
+            # the thread runs and the logger is open, so it can finish the file.
+            with _signals_blocked():
+                self._thread.start()
+                self._closed = False
+        except BaseException as e:
+            if self._closed:  # the thread did not start: the file is still ours
+                _end_unstarted(writer, e)
+            else:
+                self.close(*_ending(e))
+            raise
 
     # ------------------------------------------------------------------ context manager
 
@@ -300,8 +312,7 @@ class RunLogger:
             if exc is None:
                 self.close()
             else:
-                status = "error" if isinstance(exc, Exception) else "interrupted"
-                reason = _describe_exception(exc)
+                status, reason = _ending(exc)
                 if self._signal_reason and isinstance(exc, (KeyboardInterrupt, SystemExit)):
                     reason = self._signal_reason
                 try:
@@ -697,14 +708,44 @@ class _ChunkBuilder:
 def _end_unstarted(writer: McapWriter, exc: BaseException) -> None:
     """Finish the file of a logger whose start-up failed or was interrupted (a SIGTERM or
     Ctrl-C while its kernels load: under load that takes a while): its ``run_end`` says
-    so, with no rows, so that no file is left without one."""
+    so, with no rows, so that no file is left without one.  Never raises over ``exc``: a
+    failure to finish (a full disk) becomes a note on it."""
     try:
-        status = "error" if isinstance(exc, Exception) else "interrupted"
+        status, reason = _ending(exc)
         writer.add_metadata("run_end", encode_metadata("run_end", {
-            "status": status, "reason": _describe_exception(exc), "t_end": 0.0, "rows": 0}))
+            "status": status, "reason": reason, "t_end": 0.0, "rows": 0}))
         writer.finish()
+    except Exception as e:
+        exc.add_note(f"twin.log: could not finish the log: {e!r}")
     finally:
         writer.close()  # finished or not, the descriptor goes
+
+
+def _ending(exc: BaseException) -> tuple[str, str]:
+    """(status, reason) of a run ended by ``exc``: ``error`` for an Exception, else
+    ``interrupted``; a SIGTERM turned into an exception (the CLI's ``Terminated``, or
+    ``SystemExit(143)``) is "SIGTERM", as the logger's own handler records it."""
+    if isinstance(exc, Exception):
+        return "error", _describe_exception(exc)
+    if getattr(exc, "signum", None) == signal.SIGTERM or (
+            isinstance(exc, SystemExit) and exc.code == 128 + signal.SIGTERM):
+        return "interrupted", "SIGTERM"
+    return "interrupted", _describe_exception(exc)
+
+
+class _signals_blocked:
+    """Ctrl-C and SIGTERM blocked in the calling thread (and so in the threads it starts)
+    until exit, where one sent meanwhile arrives."""
+
+    def __enter__(self):
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM}) \
+            if hasattr(signal, "pthread_sigmask") else None
+        return self
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+        return False
 
 
 def _describe_exception(exc: BaseException) -> str:

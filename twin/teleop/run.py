@@ -200,11 +200,11 @@ def _producers(loop: TeleopLoop) -> list:
 
 class _signals_held:
     """Ctrl-C and SIGTERM held back (delivered on exit) while a block runs, in the main
-    thread; elsewhere a no-op.  A mask is the calling thread's: once another thread runs
-    (the log's writer) a signal sent to the process can go to it, and its flag then raises
-    in the main thread all the same, so the hold of a run's first block narrows the window
-    of twin._jit's dropped KeyboardInterrupt rather than closing it (the loop's own kernels
-    load before the writer starts, under a full hold)."""
+    thread; elsewhere a no-op.  A mask is the calling thread's: a signal sent to the process
+    goes to a thread that does not block it, and the log's writer thread is started with
+    both blocked (twin.log.writer), so during a run's first block the signal waits for the
+    main thread's exit from here (a live view's server thread, if any, does not block them:
+    there the hold narrows the window of twin._jit's dropped KeyboardInterrupt)."""
 
     def __enter__(self):
         import signal
