@@ -285,6 +285,21 @@ def test_signal_during_start_up(sig, code, words, tmp_path):
     assert_one_line(lines, words)
 
 
+def test_a_signal_during_the_teardown_leaves_the_exit_code():
+    """Once ``main`` has its code the outputs are finished: a Ctrl-C or SIGTERM during the
+    interpreter's teardown (here from an atexit hook, which runs inside it) must not kill
+    the process by the signal (it did: exit -15, no line, for 6 of 16 random signals)."""
+    code = ("import atexit, os, signal\n"
+            "import twin.cli as c\n"
+            "c.main = lambda: 3\n"
+            "atexit.register(lambda: (os.kill(os.getpid(), signal.SIGTERM),"
+            " os.kill(os.getpid(), signal.SIGINT)))\n"
+            "c.entry()\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 3 and p.stderr == "", (p.returncode, p.stderr)
+
+
 def test_sigterm_mid_run_summary_and_log_agree(tmp_path):
     from twin._jit import cache_is_warm
 

@@ -579,5 +579,21 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def entry() -> None:
+    """The ``twin`` command: :func:`main`, then exit with its code.  Once ``main`` has
+    returned, every output is finished (the log, the summary, the one line), and the
+    interpreter's teardown (a second or so with numba and MuJoCo loaded) would otherwise
+    meet a late Ctrl-C or SIGTERM with the default action: killed by the signal, no line,
+    the run's own code lost.  From here on both are ignored; the code stands."""
+    code = main()
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)  # left in place by Python's finalisation
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
