@@ -245,7 +245,7 @@ def test_tdpa_stays_passive_and_stable_where_direct_goes_unstable():
 def test_wave_is_passive_and_stable_through_half_a_second_of_delay_loss_and_jitter():
     """Contact at 500 ms round trip with 10 % loss in bursts and 5 ms jitter: passive (the
     energy-limited receivers) and stable (the matched slave port; without the match the
-    press swings and trips the watchdog, the next test)."""
+    press swings and trips the watchdog: test_an_unmatched_wave_port_rings_...)."""
     s, rows = _run("contact", ["architecture=wave", "delay_ms=500", "loss=0.1",
                                "jitter_ms=5", "burst=3"])
     assert _col(rows, "/network", "energy")[:, 0].min() >= -1e-9
@@ -255,23 +255,36 @@ def test_wave_is_passive_and_stable_through_half_a_second_of_delay_loss_and_jitt
 
 
 def test_tdpa_moves_the_slave_by_the_master_s_motion_between_the_packets_it_gets():
-    """tdpa's slave takes the master's motion from the poses of consecutive packets, on the
-    tick one arrives: a packet lost or dropped as late loses no motion, one held for ticks
-    repeats none.  Without drift correction the slave's command ends where it ends over an
-    ideal channel, but for what the passivity controllers took out (here ~0.1 mJ); applying
-    the held packet's twist each tick instead ended 19 mm away (measured)."""
+    """tdpa's slave takes the master's motion from the poses of consecutive packets and
+    makes it at an even rate over the ticks the packet took to come: a packet lost or
+    dropped as late loses no motion, one held for ticks repeats none, and a send period or
+    the end of a loss burst makes no staircase of the command.  Without drift correction
+    the slave's command then ends where it ends over an ideal channel but for what the
+    passivity controllers took out.  Measured, end of the command against the ideal
+    channel's: 10 % loss 0.11 mm (integrating the held packet's twist each tick, as
+    before: 4.0 mm); 5 ms jitter 0.78 mm (before: 12.6 mm; the slave's controller takes out
+    more under jitter, 0.65 mJ against 0.013, and nothing puts it back here).  With a 20 ms
+    send period the command's largest step in one tick stays about the master's own
+    (0.11 mm measured over 30 s; 2.1 mm when each packet's motion came in one tick)."""
     c = L.column("/slave/pose_cmd", "pose.position")
     end = {}
-    for tag, extra in (("ideal", []), ("lossy", ["loss=0.1", "jitter_ms=5"])):
+    for tag, extra in (("ideal", []), ("loss", ["loss=0.1"]), ("jitter", ["jitter_ms=5"])):
         _, rows = _run("free-motion", ["architecture=tdpa", "delay_ms=50", "duration=10",
                                        "feedback=true", "drift_gain=0"] + extra)
         end[tag] = rows[-1, c:c + 3]
-    assert np.linalg.norm(end["lossy"] - end["ideal"]) < 0.4e-3
+    assert np.linalg.norm(end["loss"] - end["ideal"]) < 0.5e-3
+    assert np.linalg.norm(end["jitter"] - end["ideal"]) < 2e-3
+    s, rows = _run("free-motion", ["architecture=tdpa", "delay_ms=100", "duration=10",
+                                   "feedback=true", "send_period_ms=20"])
+    steps = np.linalg.norm(np.diff(rows[:, c:c + 3], axis=0), axis=1)
+    assert steps.max() < 0.5e-3 and s["network"]["stable"]
 
 
 def test_an_unmatched_wave_port_rings_in_contact_at_half_a_second():
-    """The reason for the default ``wave_match``: the same press at 500 ms, the slave's
-    port unmatched, swings until the watchdog trips (passive all the same)."""
+    """Why ``wave_match`` defaults to 1, kept as a record rather than a requirement: the
+    same press at 500 ms, the slave's port unmatched, swings until the watchdog trips
+    (passive all the same).  Anything else that came to damp this loop would fail it: then
+    say so in docs/network.md and drop it."""
     s, rows = _run("contact", ["architecture=wave", "delay_ms=500", "wave_match=0",
                                "wave_match_rot=0"])
     assert _col(rows, "/network", "energy")[:, 0].min() >= -1e-9

@@ -45,7 +45,8 @@ Architectures (``NP_ARCH``):
   sensed wrench.
 
 The packets (rows of a ring buffer per direction, ``PW`` floats):
-master to slave: [hold, T (16, the mapped pose), u_m or xd_m (6), energy, t sent];
+master to slave: [hold, T (16, the mapped pose), u_m or xd_m (6; tdpa's slave moves by
+the poses instead), energy, t sent];
 slave to master: [have, w (6): the F/T wrench (direct, tdpa) or v_s (wave), energy, t sent].
 """
 
@@ -95,7 +96,10 @@ NS_STARTED = 105  # the master's first pose is in NS_TM_PREV
 NS_HAVE = 106  # the master holds a wrench to render
 NS_TLAST = 107  # 16: tdpa: the pose of the newest master packet the slave has had
 NS_TLAST_SET = 123  # tdpa: NS_TLAST holds one
-NS_SIZE = 124
+NS_PEND = 124  # 6: tdpa: the rate at which the slave is still to make the master's motion
+NS_PEND_N = 130  # tdpa: ticks of it left
+NS_LAST_ARR = 131  # tdpa: the tick the newest master packet arrived
+NS_SIZE = 132
 
 PW = 32  # floats per packet
 (PM_HOLD, PM_T, PM_X, PM_E, PM_TIME) = (0, 1, 17, 23, 24)
@@ -282,6 +286,13 @@ def drift_correction(np_, T_goal, T, F, c):
     """``c = drift_gain * pose_error(T_goal, T)``, less its part along ``F`` that would put
     energy into the environment (``F . c > 0``): the correction can only take energy out."""
     pose_error(T_goal, T, c)
+    drift_limit(np_, F, c)
+
+
+@njit
+def drift_limit(np_, F, c):
+    """``c`` (a pose error) times the drift gain, less its part along ``F`` that would put
+    energy into the environment (``drift_correction``)."""
     g = np_[NP_DRIFT]
     for i in range(6):
         c[i] *= g

@@ -51,6 +51,9 @@ from ._kernels import (
     NS_HAVE,
     NS_HELD_M,
     NS_HELD_S,
+    NS_LAST_ARR,
+    NS_PEND,
+    NS_PEND_N,
     NS_SENT_M,
     NS_SENT_S,
     NS_STARTED,
@@ -78,9 +81,11 @@ from ._kernels import (
     PS_W,
     dot6,
     drift_correction,
+    drift_limit,
     held,
     integrate,
     limit_output,
+    pose_error,
     send,
     twist_between,
     wave_master,
@@ -277,25 +282,41 @@ def slave_port(net, tick, t, tripped, T_cmd):
             Fc[i] = 0.0 if small else F[i]
         new = ns[NS_ARR + 1] != 0.0
         T_last = _mat(ns, NS_TLAST)
+        pend = ns[NS_PEND:NS_PEND + 6]
         if hold:
             for i in range(6):
                 xd[i] = 0.0
+            ns[NS_PEND_N] = 0.0  # motion while holding is dropped, not caught up at once
         else:
-            drift_correction(np_, T_goal, Tsd, Fc, c)
             if new and ns[NS_TLAST_SET] != 0.0:
-                # the master's motion since the packet before, on the tick it arrives: a
-                # packet lost, dropped as late or held for ticks neither loses nor repeats
-                # motion (its twist, applied while held, did), so only what the passivity
-                # controller takes out is left for the drift correction
+                # the master's motion since the packet before (with what is left of the one
+                # before), made at an even rate over as many ticks as the packet took to
+                # come, or as were left: a packet lost, dropped as late or held for ticks
+                # neither loses nor repeats motion, and neither a send period nor the first
+                # packets after a burst of losses make a staircase of it
                 moved = net[9]
                 twist_between(T_goal, T_last, dt, moved)
+                n = ns[NS_PEND_N]
+                k = max(1.0, tick - ns[NS_LAST_ARR], n)
                 for i in range(6):
-                    c[i] += moved[i]
+                    pend[i] = (moved[i] + pend[i] * n) / k
+                ns[NS_PEND_N] = k
+            n = ns[NS_PEND_N]
+            # drift: what is off the master's pose beyond what is still to come
+            pose_error(T_goal, Tsd, c)
+            for i in range(6):
+                c[i] -= pend[i] * n * dt
+            drift_limit(np_, Fc, c)
+            if n > 0.0:
+                for i in range(6):
+                    c[i] += pend[i]
+                ns[NS_PEND_N] = n - 1.0
             budget = pkt[PM_E] - ns[NS_EOUT_S]  # the master's input energy, less ours out
             ns[NS_DISS + 1] += limit_output(budget, dot6(Fc, c), dt, c, Fc, 1.0 / r2, xd)
-        if new and h >= 0:  # also while holding: motion then is dropped, not caught up at once
+        if new and h >= 0:  # also while holding (its motion dropped)
             T_last[:, :] = T_goal
             ns[NS_TLAST_SET] = 1.0
+            ns[NS_LAST_ARR] = tick
         row[PS_HAVE] = 1.0
         for i in range(6):
             row[PS_W + i] = -Fc[i]
