@@ -370,25 +370,44 @@ def test_random_actuation_is_warning_free_finite_and_deterministic(model):
     assert np.ptp(q1, axis=0).max() > 1.0
 
 
-@pytest.mark.parametrize("where", ["scene", "alone"])
+@pytest.mark.parametrize("where", ["scene", "alone", "perturbed"])
 def test_the_gravity_model_is_mj_rne_at_zero_velocity(where):
     """The slave's gravity feed-forward (twin.sim.gravity.slave_gravity: the arm's own chain
     of bodies out of the model) against MuJoCo's bias forces at rest, mj_rne, on the whole
-    scene (the arm under a prefix, beside the master) and on the arm's file alone, at
-    random angles over the full turn: the same mass model to rounding."""
+    scene (the arm under a prefix, beside the master), on the arm's file alone, and on the
+    arm with what the CRS model does not exercise (every hinge axis z, anchors at the body
+    origins, no ref, the base at the origin): a tilted, offset base, tilted unit hinge axes,
+    offset anchors and refs, at random angles over the full turn: the same mass model to
+    rounding."""
     from twin.sim.gravity import SlaveGravity
+    from twin.sim.models import load_model, model_path
     from twin.sim.scene import Scene
+    from twin.sim.slave import SlaveSim
 
+    rng = np.random.default_rng(4)
     if where == "scene":
         scene = Scene.load(hand_mass=0.3)
         m, sim = scene.model, scene.slave
         g = SlaveGravity(m, prefix=sim.prefix)
-    else:
+    elif where == "alone":
         g = SlaveGravity()
         m, sim = g.model, g.sim
+    else:
+        m = load_model(model_path("crs_a465"))
+        sim = SlaveSim(m, mujoco.MjData(m), "")
+        base = m.body("crs_base").id
+        m.body_pos[base] = [0.3, -0.2, 0.1]
+        quat = rng.normal(size=4)
+        m.body_quat[base] = quat / np.linalg.norm(quat)
+        for a in sim.qpos_adr:
+            j = int(np.where(m.jnt_qposadr == a)[0][0])
+            axis = rng.normal(size=3)
+            m.jnt_axis[j] = axis / np.linalg.norm(axis)
+            m.jnt_pos[j] = rng.normal(size=3) * 0.05
+            m.qpos0[a] = rng.uniform(-1.0, 1.0)
+        g = SlaveGravity(m)
     d = mujoco.MjData(m)
     res = np.zeros(m.nv)
-    rng = np.random.default_rng(4)
     for _ in range(50):
         q = rng.uniform(-np.pi, np.pi, 6)
         d.qpos[:] = m.qpos0
@@ -397,5 +416,5 @@ def test_the_gravity_model_is_mj_rne_at_zero_velocity(where):
         mujoco.mj_comPos(m, d)
         mujoco.mj_rne(m, d, 0, res)
         want = res[sim.dof_adr]
-        assert np.abs(want[1:3]).max() > 1.0  # the shoulder and elbow carry the arm: N m
+        assert np.abs(want).max() > 1.0  # the arm's weight on its joints: N m
         np.testing.assert_allclose(g(q), want, rtol=0, atol=1e-13 * np.abs(want).max())

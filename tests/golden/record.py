@@ -13,9 +13,10 @@ stamps that nothing reads.
 History: 563e1c4 (format 1, the Python loop); the F/T sensor's whole counts and the
 rendered force's start at the first tared sample (every topic downstream of /slave/wrench);
 the slave's gravity feed-forward by the arm's own chain instead of mj_rne on the whole scene
-(the same equation in another order of floating-point operations: every slave topic and
-what follows from it changed, by at most 1.1e-13 relative to max(1, |value|), measured
-before re-recording; no count of any encoder changed).
+(the same equation in another order of floating-point operations: 7 keys of the slave's
+topics changed, /slave/pose, /slave/joint_state and the slave's /tf, by at most 1.13e-13
+relative to max(1, |value|), no master key and no encoder count; compared key by key,
+the new loop's arrays against the goldens of 186bf0d^).
 
     python tests/golden/record.py [CASE ...]
 """

@@ -12,7 +12,8 @@ Kernels:
   included) at ``q``, the bias ``qfrc_bias`` at zero velocity, by the arm's own chain
   (``gsd`` from ``_chain``: its 8 bodies copied out of the model, placed as
   ``mj_kinematics`` places them, then the gravity moment of each hinge's subtree; within
-  2e-15 of ``mj_rne`` on the scene: test).  0.47 us against 4.6 us for ``mj_kinematics``
+  2e-15 of ``mj_rne`` on the scene, measured; the test allows 1e-13).  ``fn`` is unused,
+  kept so that both gravity kernels are called alike.  0.47 us against 4.6 us for ``mj_kinematics``
   + ``mj_comPos`` + ``mj_rne`` on a private MjData, which place every body of the scene.
 * ``master_gravity(fn, mgd, geom, q, tau)``: the master's seven motor torques (N m) holding
   its closed loops still at consistent motor angles ``q`` (A1..A7): the passive angles
@@ -226,7 +227,8 @@ def _chain(m: mujoco.MjModel, d: mujoco.MjData, sim: SlaveSim) -> tuple:
     """The arm's bodies out of the model, for ``slave_gravity``: those under the first
     hinge's body, parents first, each with its parent's index among them (-1: the base,
     fixed in the world, whose frame ``mj_kinematics`` gives once), its frame in the
-    parent's, its hinge (the arm joint's index 0-5, or -1), mass and centre of mass."""
+    parent's, its hinge (the arm joint's index 0-5, or -1), mass and centre of mass.  A
+    copy, taken now: a model whose masses or frames change afterwards needs a new one."""
     jids = [int(np.where(m.jnt_qposadr == a)[0][0]) for a in sim.qpos_adr]
     for j in jids:
         if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
@@ -235,10 +237,18 @@ def _chain(m: mujoco.MjModel, d: mujoco.MjData, sim: SlaveSim) -> tuple:
     first = int(m.jnt_bodyid[jids[0]])
     base = int(m.body_parentid[first])
     bodies = [b for b in range(m.nbody) if _under(m, b, first)]
-    if any(m.body_jntnum[b] > 1 or (m.body_jntnum[b] == 1 and m.body_jntadr[b] not in jids)
-           for b in bodies) or any(m.body_gravcomp[b] != 0 for b in bodies):
-        raise ValueError("the slave's bodies: one arm hinge at most each, no other joint, "
-                         "no gravcomp (the gravity model assumes them)")
+    up, fixed = base, True  # the base and what holds it: no joint, no mocap (it never moves)
+    while up > 0:
+        fixed = fixed and m.body_jntnum[up] == 0 and m.body_mocapid[up] < 0
+        up = int(m.body_parentid[up])
+    if (any(m.body_jntnum[b] > 1 or (m.body_jntnum[b] == 1 and m.body_jntadr[b] not in jids)
+            for b in bodies) or any(m.body_gravcomp[b] != 0 for b in bodies)
+            or any(int(m.jnt_bodyid[j]) not in bodies for j in jids) or not fixed):
+        raise ValueError("the slave's bodies: a fixed base, the six arm hinges on the chain "
+                         "under the first, one each at most, no other joint, no gravcomp "
+                         "(the gravity model assumes them)")
+    gravity = np.zeros(3) if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY \
+        else m.opt.gravity.copy()
     mujoco.mj_kinematics(m, d)
     index = {b: i for i, b in enumerate(bodies)}
     nb = len(bodies)
@@ -259,7 +269,7 @@ def _chain(m: mujoco.MjModel, d: mujoco.MjData, sim: SlaveSim) -> tuple:
             Rl, np.ascontiguousarray(m.body_pos[bodies], f64), jnt, jaxis, jpos, qpos0,
             np.ascontiguousarray(m.body_mass[bodies], f64),
             np.ascontiguousarray(m.body_ipos[bodies], f64),
-            d.xmat[base].reshape(3, 3).copy(), d.xpos[base].copy(), m.opt.gravity.copy(),
+            d.xmat[base].reshape(3, 3).copy(), d.xpos[base].copy(), gravity,
             np.zeros((nb, 3, 3)), np.zeros((nb, 3)), np.zeros((nb, 3)), np.zeros((6, 3)),
             np.zeros((6, 3)), np.zeros(nb), np.zeros((nb, 3)))
 

@@ -24,7 +24,7 @@ so those objects tell the truth after a block (``loop.watchdog.tripped``,
 * ``ctl``: master geometry, render params, torque limit, last pose; the map (R_map, home,
   ready); the F/T calibration (R_6_ft, p_6_ft); CRS geometry, limits, weights; slave
   params/state; the sigmoid's params/start/goal/scalars.
-* ``gsd``: the gravity model's scratch data (twin.sim.gravity).
+* ``gsd``: the slave gravity model's chain, copied out of the model (twin.sim.gravity).
 * ``op``: operator params, per-tick hand targets, twists and activity of the block,
   scratch, last grip wrench; ``push``: per-tick push forces of the block.
 """
@@ -196,7 +196,7 @@ class TeleopLoop:
         reachable = np.minimum(self.motors.stall_torque, self.motors.kt * self.drives.max_current)
         self.master_ctrl = MasterController(self.encoders, reachable, cfg.master,
                                             gravity=gravity_m)
-        # The feed-forward's mass model is the scene's own (a private MjData of it).
+        # The feed-forward's mass model is the scene's own (its arm's bodies, copied).
         self.slave_gravity = SlaveGravity(m, prefix=ss.prefix)
         self.slave_ctrl = SlaveController(cfg.control_dt, cfg.slave,
                                           q0=ss.joint_angles(), gravity=self.slave_gravity
