@@ -584,14 +584,15 @@ def entry() -> None:
     returned, every output is finished (the log, the summary, the one line), and the
     interpreter's teardown (a second or so with numba and MuJoCo loaded) would otherwise
     meet a late Ctrl-C or SIGTERM with the default action: killed by the signal, no line,
-    the run's own code lost.  From here on both are ignored; the code stands."""
+    the run's own code lost.  From here on a Ctrl-C is ignored and a SIGTERM ends the
+    process at once with that code (so a teardown that hangs can still be stopped)."""
     code = main()
     import signal
     import threading
 
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, signal.SIG_IGN)  # left in place by Python's finalisation
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # left in place by the finalisation
+        signal.signal(signal.SIGTERM, lambda *_: os._exit(code))
     sys.exit(code)
 
 
