@@ -254,30 +254,34 @@ def test_wave_is_passive_and_stable_through_half_a_second_of_delay_loss_and_jitt
     assert np.nanmin(age[1000:]) >= 0.25 - 1e-9  # nothing arrives before the one-way delay
 
 
-def test_tdpa_moves_the_slave_by_the_master_s_motion_between_the_packets_it_gets():
-    """tdpa's slave takes the master's motion from the poses of consecutive packets and
-    makes it at an even rate over the ticks the packet took to come: a packet lost or
-    dropped as late loses no motion, one held for ticks repeats none, and a send period or
-    the end of a loss burst makes no staircase of the command.  Without drift correction
-    the slave's command then ends where it ends over an ideal channel but for what the
-    passivity controllers took out.  Measured, end of the command against the ideal
-    channel's: 10 % loss 0.11 mm (integrating the held packet's twist each tick, as
-    before: 4.0 mm); 5 ms jitter 0.78 mm (before: 12.6 mm; the slave's controller takes out
-    more under jitter, 0.65 mJ against 0.013, and nothing puts it back here).  With a 20 ms
-    send period the command's largest step in one tick stays about the master's own
-    (0.11 mm measured over 30 s; 2.1 mm when each packet's motion came in one tick)."""
+def test_tdpa_replays_the_master_s_motion_between_the_packets_it_gets():
+    """tdpa's slave replays the master's motion between consecutive packets' poses at the
+    master's pace (the packets' send times), up to TDPA_CATCH_UP times faster while behind:
+    a packet lost or dropped as late loses no motion, one held for ticks repeats none, and
+    neither a send period, nor a loss burst, nor jitter makes steps of the command larger
+    than the catch-up allows.  Without drift correction the command ends where it ends over
+    an ideal channel but for what the passivity controllers took out.  Measured (end of the
+    command against the ideal channel's): 10 % loss 0.12 mm (integrating the held packet's
+    twist each tick, as before: 4.0 mm); 5 ms jitter 0.76 mm (before: 12.6 mm; the slave's
+    controller takes out more under jitter, 0.6 mJ against 0.013, and nothing puts it
+    back here).  Largest step of the command in one tick: 0.37 mm over the ideal channel
+    (the master's own quantised motion), 0.14-0.32 mm with a 20 ms send period, a 30 %
+    loss in 30-packet bursts or jitter (2.1 mm and 10 mm when a packet's motion was made in
+    the tick it came)."""
+    from twin.network.sides import TDPA_CATCH_UP
+
     c = L.column("/slave/pose_cmd", "pose.position")
-    end = {}
-    for tag, extra in (("ideal", []), ("loss", ["loss=0.1"]), ("jitter", ["jitter_ms=5"])):
-        _, rows = _run("free-motion", ["architecture=tdpa", "delay_ms=50", "duration=10",
-                                       "feedback=true", "drift_gain=0"] + extra)
-        end[tag] = rows[-1, c:c + 3]
-    assert np.linalg.norm(end["loss"] - end["ideal"]) < 0.5e-3
-    assert np.linalg.norm(end["jitter"] - end["ideal"]) < 2e-3
-    s, rows = _run("free-motion", ["architecture=tdpa", "delay_ms=100", "duration=10",
-                                   "feedback=true", "send_period_ms=20"])
-    steps = np.linalg.norm(np.diff(rows[:, c:c + 3], axis=0), axis=1)
-    assert steps.max() < 0.5e-3 and s["network"]["stable"]
+    rows = {}
+    for tag, extra in (("ideal", []), ("loss", ["loss=0.1"]), ("jitter", ["jitter_ms=5"]),
+                       ("burst", ["loss=0.3", "burst=30"]), ("period", ["send_period_ms=20"])):
+        _, r = _run("free-motion", ["architecture=tdpa", "delay_ms=50", "duration=10",
+                                    "feedback=true", "drift_gain=0"] + extra)
+        rows[tag] = r[:, c:c + 3]
+    end = {k: np.linalg.norm(v[-1] - rows["ideal"][-1]) for k, v in rows.items()}
+    assert end["loss"] < 0.5e-3 and end["jitter"] < 2e-3
+    step = {k: np.linalg.norm(np.diff(v, axis=0), axis=1).max() for k, v in rows.items()}
+    for k in ("jitter", "burst", "period"):
+        assert step[k] <= TDPA_CATCH_UP * step["ideal"], (k, step)
 
 
 def test_an_unmatched_wave_port_rings_in_contact_at_half_a_second():

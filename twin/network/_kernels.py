@@ -33,16 +33,17 @@ Architectures (``NP_ARCH``):
 * ``ARCH_TDPA``: the time-domain passivity approach for a delayed network (Hannaford and
   Ryu 2002; Ryu, Kwon and Hannaford 2004; in the position-force form for a time-varying
   delay of Ryu, Artigas and Preusche 2010).  Position forward, force back, as ``direct``
-  (the slave moves by the master's motion between consecutive packets' poses, on the tick
-  one arrives: ``twin.network.sides.slave_port``); each side observes its port's input and
+  (the slave replays the master's motion between consecutive packets' poses at the
+  master's pace, a little faster while behind: ``twin.network.sides.slave_port``; its drift
+  correction leaves out the motion still to replay); each side observes its port's input and
   output energy and sends its input energy in the packets.  The slave's passivity
   controller (admittance type) keeps its output energy within the master's
   input energy it has received, by taking out the velocity along ``F_s``; the master's
   (impedance type) keeps the energy it displays within the slave's input energy it has
-  received, by a damper on its velocity.  Drift is corrected as in ``wave``, inside what
-  the controller then passes.  The controllers may see the F/T reading through a deadband
-  (``NP_DEADBAND``, 0 by default); the port, its energies and the log always see the
-  sensed wrench.
+  received, by a damper on its velocity.  Drift is corrected as in ``wave`` (less the
+  motion still to replay), inside what the controller then passes.  The controllers may
+  see the F/T reading through a deadband (``NP_DEADBAND``, 0 by default); the port, its
+  energies and the log always see the sensed wrench.
 
 The packets (rows of a ring buffer per direction, ``PW`` floats):
 master to slave: [hold, T (16, the mapped pose), u_m or xd_m (6; tdpa's slave moves by
@@ -96,9 +97,9 @@ NS_STARTED = 105  # the master's first pose is in NS_TM_PREV
 NS_HAVE = 106  # the master holds a wrench to render
 NS_TLAST = 107  # 16: tdpa: the pose of the newest master packet the slave has had
 NS_TLAST_SET = 123  # tdpa: NS_TLAST holds one
-NS_PEND = 124  # 6: tdpa: the rate at which the slave is still to make the master's motion
-NS_PEND_N = 130  # tdpa: ticks of it left
-NS_LAST_ARR = 131  # tdpa: the tick the newest master packet arrived
+NS_PEND = 124  # 6: tdpa: the master's motion the slave is still to make (a rate per dt)
+NS_PEND_N = 130  # tdpa: the master's ticks it took
+NS_LAST_ARR = 131  # tdpa: the send time of the newest master packet (s)
 NS_SIZE = 132
 
 PW = 32  # floats per packet

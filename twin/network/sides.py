@@ -231,6 +231,12 @@ def _slave_power(np_, ns):
         ns[NS_EIN_S] -= p * dt
 
 
+#: How much faster than the master tdpa's slave may replay the master's motion while it is
+#: behind (after a late or lost packet), an ESTIMATE: 1.25, a quarter faster, so that a
+#: 100 ms backlog is made up in 0.4 s at no more than 1.25 times the master's speed.
+TDPA_CATCH_UP = 1.25
+
+
 @njit
 def slave_port(net, tick, t, tripped, T_cmd):
     """The packet the slave holds, and its pose command into ``T_cmd``; returns whether the
@@ -282,41 +288,44 @@ def slave_port(net, tick, t, tripped, T_cmd):
             Fc[i] = 0.0 if small else F[i]
         new = ns[NS_ARR + 1] != 0.0
         T_last = _mat(ns, NS_TLAST)
-        pend = ns[NS_PEND:NS_PEND + 6]
+        backlog = ns[NS_PEND:NS_PEND + 6]  # the master's motion still to make (per dt)
         if hold:
             for i in range(6):
                 xd[i] = 0.0
-            ns[NS_PEND_N] = 0.0  # motion while holding is dropped, not caught up at once
+                backlog[i] = 0.0  # motion while holding is dropped, not caught up at once
+            ns[NS_PEND_N] = 0.0
         else:
             if new and ns[NS_TLAST_SET] != 0.0:
-                # the master's motion since the packet before (with what is left of the one
-                # before), made at an even rate over as many ticks as the packet took to
-                # come, or as were left: a packet lost, dropped as late or held for ticks
-                # neither loses nor repeats motion, and neither a send period nor the first
-                # packets after a burst of losses make a staircase of it
+                # a played-out copy of the master's motion: each packet's motion since the
+                # packet before joins the backlog with the time it took the master (the
+                # packets' send times), and the backlog is played at the master's pace, up
+                # to TDPA_CATCH_UP times faster while behind: a packet lost, dropped as late
+                # or held for ticks neither loses nor repeats motion, a send period or a
+                # loss burst makes no staircase, and jitter no stop-and-go
                 moved = net[9]
                 twist_between(T_goal, T_last, dt, moved)
-                n = ns[NS_PEND_N]
-                k = max(1.0, tick - ns[NS_LAST_ARR], n)
                 for i in range(6):
-                    pend[i] = (moved[i] + pend[i] * n) / k
-                ns[NS_PEND_N] = k
+                    backlog[i] += moved[i]
+                ns[NS_PEND_N] += max(1.0, math.floor((pkt[PM_TIME] - ns[NS_LAST_ARR]) / dt
+                                                     + 0.5))
             n = ns[NS_PEND_N]
             # drift: what is off the master's pose beyond what is still to come
             pose_error(T_goal, Tsd, c)
             for i in range(6):
-                c[i] -= pend[i] * n * dt
+                c[i] -= backlog[i] * dt
             drift_limit(np_, Fc, c)
             if n > 0.0:
+                f = min(1.0, TDPA_CATCH_UP / n)  # the share of the backlog played now
                 for i in range(6):
-                    c[i] += pend[i]
-                ns[NS_PEND_N] = n - 1.0
+                    c[i] += f * backlog[i]
+                    backlog[i] -= f * backlog[i]
+                ns[NS_PEND_N] = n - min(n, TDPA_CATCH_UP)
             budget = pkt[PM_E] - ns[NS_EOUT_S]  # the master's input energy, less ours out
             ns[NS_DISS + 1] += limit_output(budget, dot6(Fc, c), dt, c, Fc, 1.0 / r2, xd)
         if new and h >= 0:  # also while holding (its motion dropped)
             T_last[:, :] = T_goal
             ns[NS_TLAST_SET] = 1.0
-            ns[NS_LAST_ARR] = tick
+            ns[NS_LAST_ARR] = pkt[PM_TIME]
         row[PS_HAVE] = 1.0
         for i in range(6):
             row[PS_W + i] = -Fc[i]
