@@ -285,6 +285,37 @@ def test_signal_during_start_up(sig, code, words, tmp_path):
     assert_one_line(lines, words)
 
 
+def test_an_interruption_a_ctypes_callback_dropped_is_raised_after_the_compile(monkeypatch):
+    """numba compiles through LLVM's callbacks, called by ctypes, which print and drop an
+    exception raised in them: a Ctrl-C landing there while a cold cache compiles (minutes)
+    was lost and the run went on (the start-up signal test timed out).  The compile runs
+    under twin.teleop.run._interruption_kept, which raises the dropped one on its way out."""
+    import ctypes
+    import os
+
+    from twin.teleop.run import _interruption_kept
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        pytest.skip("SIGINT is handled by someone else here")
+    dropped = []
+    monkeypatch.setattr(sys, "unraisablehook", dropped.append)  # ctypes reports it so
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10000):  # the handler runs in here: its KeyboardInterrupt is dropped
+            pass
+
+    callback()  # the premise: no exception comes out of it
+    assert dropped and issubclass(dropped[0].exc_type, KeyboardInterrupt)
+    reached = False
+    with pytest.raises(KeyboardInterrupt):
+        with _interruption_kept():
+            callback()
+            reached = True
+    assert reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_a_signal_during_the_teardown_leaves_the_exit_code():
     """Once ``main`` has its code the outputs are finished: a Ctrl-C or SIGTERM during the
     interpreter's teardown (here from an atexit hook, which runs inside it) must not kill

@@ -614,6 +614,28 @@ def test_an_interruption_while_the_logger_starts_leaves_a_file_saying_so(where, 
                                                  "scene": "KeyboardInterrupt"}[where]
 
 
+def test_a_signal_whose_exception_was_dropped_is_raised_at_the_next_block(tmp_path):
+    """The logger's handler raises the signal as an exception; raised inside a ctypes
+    callback (numba compiling the loop's first block through LLVM's) it is printed and
+    dropped, and the run would go on: the next write_block raises it again, and the file
+    ends saying interrupted."""
+    import signal as sg
+
+    path = tmp_path / "a.mcap"
+    rows = golden_rows("idle")[:200]
+    with pytest.raises(KeyboardInterrupt):
+        with RunLogger(path) as log:
+            log.write_block(rows[:100])
+            try:  # what the callback did with it
+                log._raise_signal(sg.SIGINT)
+            except KeyboardInterrupt:
+                pass
+            log.write_block(rows[100:])
+    run = read_run(path)
+    assert run.complete and run.status == "interrupted" and len(run.rows()) == 100
+    assert run.metadata["run_end"]["reason"] == "KeyboardInterrupt (SIGINT, Ctrl-C)"
+
+
 needs_default_sigint = pytest.mark.skipif(
     signal.getsignal(signal.SIGINT) is not signal.default_int_handler,
     reason="SIGINT is handled by someone else here")

@@ -214,6 +214,7 @@ class RunLogger:
         self._critical = False
         self._closing = False
         self._pending_signal: int | None = None
+        self._raised: int | None = None  # a signal raised as an exception (see write_block)
         self._signal_reason: str | None = None
         self._t_last = 0.0
         self._rows = 0
@@ -342,6 +343,12 @@ class RunLogger:
         """
         if self._closed:
             raise RuntimeError(f"RunLogger({str(self.path)!r}) is closed")
+        if self._raised is not None:
+            # a signal raised before, whose exception never left the block: one raised inside
+            # a ctypes callback (numba compiling a kernel through LLVM's) is printed and
+            # dropped, and the run would go on; raise it again now
+            signum, self._raised = self._raised, None
+            self._raise_signal(signum)
         if (type(rows) is not np.ndarray or rows.dtype != np.float64 or rows.ndim != 2
                 or rows.shape[1] != self._width or rows.shape[0] < 1):
             raise LogValidationError(
@@ -539,6 +546,7 @@ class RunLogger:
             self._raise_signal(signum)
 
     def _raise_signal(self, signum: int) -> None:
+        self._raised = signum
         if signum == signal.SIGINT:
             self._signal_reason = "KeyboardInterrupt (SIGINT, Ctrl-C)"
             raise KeyboardInterrupt

@@ -105,7 +105,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     # the kernels' first loads go through LLVM callbacks that drop a KeyboardInterrupt (see
     # twin._jit): with a warm cache they take well under a second, held back meanwhile
     warm = cache_is_warm()
-    with _signals_held() if warm else nullcontext():
+    with _signals_held() if warm else _interruption_kept():
         loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
     from twin.study.measures import NetworkMeter
 
@@ -196,6 +196,42 @@ def _producers(loop: TeleopLoop) -> list:
 
     return [BodyFrames(loop.model, loop.master_sim.prefix, loop.slave_sim.qpos_adr),
             ForceArrows()]
+
+
+class _interruption_kept:
+    """While the kernels compile (the cache cold: minutes, too long to hold Ctrl-C back), a
+    Ctrl-C or SIGTERM raised inside one of LLVM's callbacks, called through ctypes, is
+    printed and dropped: remember that one came, and raise it again on the way out if its
+    exception did not get there.  The handlers in place (Python's, the CLI's) are wrapped
+    meanwhile and put back on exit; in any thread but the main one, a no-op."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._seen, self._old = None, {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                old = signal.getsignal(signum)
+                if callable(old):
+                    self._old[signum] = old
+                    signal.signal(signum, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self._seen = (signum, frame)
+        self._old[signum](signum, frame)  # raises: KeyboardInterrupt, the CLI's Terminated
+
+    def __exit__(self, exc_type, exc, tb):
+        import signal
+
+        for signum, old in self._old.items():
+            if signal.getsignal(signum) == self._handler:
+                signal.signal(signum, old)
+        if exc_type is None and self._seen is not None:
+            signum, frame = self._seen
+            self._old[signum](signum, frame)  # the dropped one, raised now
+        return False
 
 
 class _signals_held:
