@@ -288,8 +288,8 @@ def test_signal_during_start_up(sig, code, words, tmp_path):
 def test_an_interruption_a_ctypes_callback_dropped_is_raised_after_the_compile(monkeypatch):
     """numba compiles through LLVM's callbacks, called by ctypes, which print and drop an
     exception raised in them: a Ctrl-C landing there while a cold cache compiles (minutes)
-    was lost and the run went on (the start-up signal test timed out).  The compile runs
-    under twin.teleop.run._interruption_kept, which raises the dropped one on its way out."""
+    was lost and the run went on.  The loop's construction runs under
+    twin.teleop.run._interruption_kept, which raises the dropped one on its way out."""
     import ctypes
     import os
 

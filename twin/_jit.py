@@ -88,18 +88,10 @@ def _import_numba():
     """``import numba`` with Ctrl-C and SIGTERM held back until it is done: numba builds its
     runtime through LLVM callbacks called by ctypes, which print and drop an exception raised
     in them, so a KeyboardInterrupt landing there would be lost and the run would go on."""
-    import signal
-    import threading
+    from twin._signals import signals_masked
 
-    held = (threading.current_thread() is threading.main_thread()
-            and hasattr(signal, "pthread_sigmask"))
-    if held:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
+    with signals_masked():
         import numba
-    finally:
-        if held:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a held signal arrives now
     return numba
 
 

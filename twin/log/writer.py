@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from twin._signals import signals_masked
+
 from . import codec
 from .fox import SCHEMAS, FoxgloveTopics, encode_log
 from .fox import published_rows as fox_published
@@ -292,7 +294,7 @@ class RunLogger:
             # process's signals go to the loop's thread (whose mask can then hold them,
             # twin.teleop.run), and one arriving meanwhile is taken on the way out, when
             # the thread runs and the logger is open, so it can finish the file.
-            with _signals_blocked():
+            with signals_masked(main_only=False):
                 self._thread.start()
                 self._closed = False
         except BaseException as e:
@@ -739,21 +741,6 @@ def _ending(exc: BaseException) -> tuple[str, str]:
             isinstance(exc, SystemExit) and exc.code == 128 + signal.SIGTERM):
         return "interrupted", "SIGTERM"
     return "interrupted", _describe_exception(exc)
-
-
-class _signals_blocked:
-    """Ctrl-C and SIGTERM blocked in the calling thread (and so in the threads it starts)
-    until exit, where one sent meanwhile arrives."""
-
-    def __enter__(self):
-        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM}) \
-            if hasattr(signal, "pthread_sigmask") else None
-        return self
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
-        return False
 
 
 def _describe_exception(exc: BaseException) -> str:

@@ -46,8 +46,8 @@ Architectures (``NP_ARCH``):
   energies and the log always see the sensed wrench.
 
 The packets (rows of a ring buffer per direction, ``PW`` floats):
-master to slave: [hold, T (16, the mapped pose), u_m or xd_m (6; tdpa's slave moves by
-the poses instead), energy, t sent];
+master to slave: [hold, T (16, the mapped pose), u_m (6, wave; unused otherwise), energy,
+t sent];
 slave to master: [have, w (6): the F/T wrench (direct, tdpa) or v_s (wave), energy, t sent].
 """
 

@@ -210,9 +210,7 @@ def master_send(net, tick, t, hold, T_m, wcmd, R_map):
         for i in range(6):
             row[PM_X + i] = u[i]
         row[PM_E] = ns[NS_WSENT_M]
-    else:
-        for i in range(6):
-            row[PM_X + i] = ns[NS_XM + i]
+    else:  # direct and tdpa: the slave takes the pose (PM_X unused)
         row[PM_E] = ns[NS_EIN_M]
     row[PM_TIME] = t
     send(net[4], every, NS_SENT_M, ns, tick, row)

@@ -15,6 +15,7 @@ import numpy as np
 
 from twin import scenarios
 from twin._outputs import write_text_atomic
+from twin._signals import signals_masked
 from twin.live.session import LiveOptions
 from twin.log import Run, RunLogger
 from twin.log.ticks import TELEOP_LAYOUT, TickLayout
@@ -103,9 +104,13 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     from twin._jit import cache_is_warm
 
     # the kernels' first loads go through LLVM callbacks that drop a KeyboardInterrupt (see
-    # twin._jit): with a warm cache they take well under a second, held back meanwhile
+    # twin._jit): the loop's construction keeps a dropped one and raises it after (a mask
+    # would hold a Ctrl-C for minutes where the cache is only partly warm: another process
+    # compiling into it); the first block, once run_block is cached, is held back by the
+    # mask (the log's writer thread keeps both signals blocked, so the main thread's mask
+    # holds them; a live view's server thread does not, and there it narrows the window)
     warm = cache_is_warm()
-    with _signals_held() if warm else _interruption_kept():
+    with _interruption_kept():
         loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
     from twin.study.measures import NetworkMeter
 
@@ -140,7 +145,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 k = min(BLOCK_TICKS, n - done)
                 if session is not None:
                     session.wait(float(loop.data.time))  # the block's first tick
-                with _signals_held() if warm and done == 0 else nullcontext():
+                with signals_masked() if warm and done == 0 else nullcontext():
                     rows = loop.step(k)
                 events = loop.pop_events()
                 log.write_block(rows if logged == rows.shape[1]
@@ -167,7 +172,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
         summary["network"] = _network(loop, meter)
         if session is not None:
             summary["pacing"] = session.summary()
-        with _signals_held():  # a second Ctrl-C/SIGTERM must not cut the summary off
+        with signals_masked():  # a second Ctrl-C/SIGTERM must not cut the summary off
             write_text_atomic(out_dir / f"{name}.summary.json",
                               json.dumps(summary, indent=2) + "\n")
     return summary
@@ -199,10 +204,10 @@ def _producers(loop: TeleopLoop) -> list:
 
 
 class _interruption_kept:
-    """While the kernels compile (the cache cold: minutes, too long to hold Ctrl-C back), a
-    Ctrl-C or SIGTERM raised inside one of LLVM's callbacks, called through ctypes, is
-    printed and dropped: remember that one came, and raise it again on the way out if its
-    exception did not get there.  The handlers in place (Python's, the CLI's) are wrapped
+    """While kernels load or compile (minutes when the cache is cold: too long to hold
+    Ctrl-C back), a Ctrl-C or SIGTERM raised inside one of LLVM's callbacks, called through
+    ctypes, is printed and dropped: remember that one came, and raise it again on the way
+    out if its exception did not get there.  The handlers in place (Python's, the CLI's) are wrapped
     meanwhile and put back on exit; in any thread but the main one, a no-op."""
 
     def __enter__(self):
@@ -231,32 +236,6 @@ class _interruption_kept:
         if exc_type is None and self._seen is not None:
             signum, frame = self._seen
             self._old[signum](signum, frame)  # the dropped one, raised now
-        return False
-
-
-class _signals_held:
-    """Ctrl-C and SIGTERM held back (delivered on exit) while a block runs, in the main
-    thread; elsewhere a no-op.  A mask is the calling thread's: a signal sent to the process
-    goes to a thread that does not block it, and the log's writer thread is started with
-    both blocked (twin.log.writer), so during a run's first block the signal waits for the
-    main thread's exit from here (a live view's server thread, if any, does not block them:
-    there the hold narrows the window of twin._jit's dropped KeyboardInterrupt)."""
-
-    def __enter__(self):
-        import signal
-        import threading
-
-        self._held = threading.current_thread() is threading.main_thread()
-        if self._held:
-            self._old = signal.pthread_sigmask(signal.SIG_BLOCK,
-                                               {signal.SIGINT, signal.SIGTERM})
-        return self
-
-    def __exit__(self, *exc):
-        if self._held:
-            import signal
-
-            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
         return False
 
 
