@@ -153,6 +153,75 @@ def test_predictors_take_what_the_rows_offer():
     assert table["planes"][L.column("/closure", "violation_max")] == 0
 
 
+def quantized_rows(n: int, seed: int = 0) -> np.ndarray:
+    """odd_rows with the F/T reading quantized as the sensor's is (k * 2**-9 N, k * 2**-13
+    N m, crossing zero) and the controller time as a clock difference (k * 2**-37 s)."""
+    rng = np.random.default_rng(seed)
+    rows = odd_rows(n, seed)
+    f = L.column("/slave/wrench", "force")
+    k = np.cumsum(rng.integers(-300, 301, (n, 6)), axis=0)
+    rows[:, f:f + 3] = k[:, :3] * 2.0 ** -9
+    rows[:, f + 3:f + 6] = k[:, 3:] * 2.0 ** -13
+    rows[:, L.column("/loop/timing", "controller_s")] = rng.integers(900_000, 5_000_000, n) \
+        * 2.0 ** -37
+    return rows
+
+
+def table_of(block) -> np.ndarray:
+    return np.frombuffer(bytes(block), dtype=codec._COLUMN, count=L.width, offset=24)
+
+
+def test_fixed_point_columns_cost_their_integers():
+    """A quantized column is coded as the differences of its integers (FIXED, the scale in
+    the reference field): |dk| <= 600 needs two byte planes, where the float64 bit patterns,
+    whose exponent changes as the values cross zero, needed all eight."""
+    rows = quantized_rows(200)
+    enc, dec = codec.BlockEncoder(L, search_every=1), codec.BlockDecoder(L.width)
+    blocks = [enc.encode(rows[s:s + 50]) for s in range(0, 200, 50)]
+    f = L.column("/slave/wrench", "force")
+    timing = L.column("/loop/timing", "controller_s")
+    for b in blocks:
+        table = table_of(b)
+        assert (table["mode"][f:f + 6] == codec.FIXED).all()
+        assert (table["ref"][f:f + 6] <= [9, 9, 9, 13, 13, 13]).all()  # at most the quantum
+        assert (table["planes"][f:f + 6] <= 0b11).all()
+        assert table["mode"][timing] == codec.FIXED and table["ref"][timing] <= 37
+    got = np.concatenate([dec.decode(b.tobytes()) for b in blocks])
+    assert np.array_equal(bits(got), bits(rows))
+
+
+def test_a_fixed_column_that_stops_being_exact_falls_back_in_that_block():
+    rows = quantized_rows(150)
+    f = L.column("/slave/wrench", "force")
+    rows[70, f] = 0.1  # not a multiple of any 2**-s with |k| < 2**53 beside the others
+    rows[120, f + 1] = -0.0  # k = 0 is +0.0: FIXED would lose the sign
+    enc, dec = codec.BlockEncoder(L, search_every=10), codec.BlockDecoder(L.width)
+    blocks = [enc.encode(rows[s:s + 50]) for s in range(0, 150, 50)]
+    modes = [table_of(b)["mode"][f:f + 2].tolist() for b in blocks]
+    assert modes == [[codec.FIXED] * 2, [codec.DELTA, codec.FIXED], [codec.FIXED, codec.DELTA]]
+    got = np.concatenate([dec.decode(b.tobytes()) for b in blocks])
+    assert np.array_equal(bits(got), bits(rows))
+
+
+def test_blocks_of_codec_version_1_are_still_read():
+    """A log written before FIXED (codec 1) decodes as it did; a FIXED column in a block
+    that says version 1, or after a value that is no multiple of its scale, is refused."""
+    rows = odd_rows(100)  # full-precision bit patterns: FIXED applies nowhere
+    enc = codec.BlockEncoder(L)
+    v2 = [enc.encode(rows[s:s + 50]).tobytes() for s in (0, 50)]
+    assert all(codec.FIXED not in table_of(b)["mode"] for b in v2)
+    v1 = [b[:4] + struct.pack("<H", 1) + b[6:] for b in v2]
+    dec = codec.BlockDecoder(L.width)
+    assert np.array_equal(bits(np.concatenate([dec.decode(b) for b in v1])), bits(rows))
+    fixed = codec.BlockEncoder(L).encode(quantized_rows(50)).tobytes()
+    with pytest.raises(codec.CodecError, match="unknown predictor mode 7 for codec version 1"):
+        codec.BlockDecoder(L.width).decode(fixed[:4] + struct.pack("<H", 1) + fixed[6:])
+    dec = codec.BlockDecoder(L.width)
+    dec.decode(v2[0])  # the wrench's last value: a full-precision pattern
+    with pytest.raises(codec.CodecError, match="FIXED .* after a value that is not"):
+        dec.decode(fixed)
+
+
 def test_decoder_rejects_what_it_cannot_read():
     enc = codec.BlockEncoder(L)
     block = enc.encode(odd_rows(5)).tobytes()

@@ -75,3 +75,26 @@ def test_every_module_with_cached_kernels_keys_the_cache():
                         else dep / "__init__.py"
                     assert _jit._compiled_in(dep), f"{dep} is read by the loop kernel"
     assert not _jit._compiled_in(Path("report/plots.py"))
+
+
+_CODEC_SCRIPT = """
+import sys, numpy as np
+sys.path.insert(0, "tests")
+from test_log import L, odd_rows, quantized_rows
+from twin.log import codec
+rows = np.concatenate([odd_rows(100, 1), quantized_rows(100, 2)])
+enc = codec.BlockEncoder(L, search_every=1)
+np.save(sys.argv[1], np.concatenate([enc.encode(rows[s:s + 50]) for s in range(0, 200, 50)]))
+"""
+
+
+def test_the_log_codec_without_jit_writes_the_same_bytes(tmp_path):
+    """The writer's kernels (twin.log._kernels: predictor costs, FIXED scales, residual
+    planes) as Python give the same blocks, byte for byte."""
+    out = tmp_path / "blocks.npy"
+    runs = []
+    for env in (_env(), dict(os.environ, NUMBA_DISABLE_JIT="0")):
+        subprocess.run([sys.executable, "-c", _CODEC_SCRIPT, str(out)], check=True, env=env,
+                       cwd=ROOT)
+        runs.append(np.load(out))
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -21,8 +21,10 @@ import numpy as np
 
 from twin._jit import JIT_ENABLED, njit
 
-RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG = range(7)
+RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED = range(8)
 HISTORY = 3
+VERSION = 2  # the codec version written (twin.log.codec.VERSION)
+MAX_SCALE = 1023  # FIXED: the largest s with 2**s a finite float64
 _SIGN = np.uint64(1 << 63)
 _ZERO = np.uint64(0)
 _ONE = np.uint64(1)
@@ -36,6 +38,9 @@ _FF = np.uint64(0xFF)
 _HALF29 = np.uint64(1 << 28)
 _KEEP29 = np.uint64(0xFFFFFFFFE0000000)
 _EXP = np.uint64(0x7FF0000000000000)
+_7FF = np.uint64(0x7FF)
+_MANT = np.uint64((1 << 52) - 1)
+_IMPLICIT = np.uint64(1 << 52)
 
 
 @njit(nogil=True)
@@ -74,10 +79,45 @@ def _residual(mode, U, ext, c, r, j, h, f1, u1):
 
 
 @njit(nogil=True)
+def fixed_scale(U, c, j0, j1, f1, u1):
+    """FIXED: the smallest s (0..MAX_SCALE) such that every value of column c on extended
+    rows j0..j1-1 is k * 2**-s with k an integer, |k| < 2**53, so that ``x * 2**s`` is
+    exact both ways; -1 if there is none (an infinity, a NaN, -0.0 (k = 0 is +0.0), a
+    subnormal, or a magnitude range over 53 bits)."""
+    s = 0
+    e_max = 0
+    for j in range(j0, j1):
+        u = U[c, j]
+        if u == _ZERO:
+            continue
+        e = (u >> _52) & _7FF
+        if u == _SIGN or e == _7FF or e == _ZERO:
+            return -1
+        mant = (u & _MANT) | _IMPLICIT
+        tz = _bitlen(mant & (_ZERO - mant), f1, u1) - 1  # trailing zero bits
+        need = 1075 - np.int64(e) - tz  # x = odd * 2**(e - 1075 + tz)
+        if need > s:
+            s = need
+        if np.int64(e) > e_max:
+            e_max = np.int64(e)
+    if s > MAX_SCALE or e_max - 1022 + s > 53:  # |x| < 2**(e - 1022)
+        return -1
+    return s
+
+
+@njit(nogil=True)
+def _fixed_residual(ext, c, j, scale):
+    """zz of the first difference of k = x * scale (exact: ``fixed_scale``), as uint64."""
+    d = np.int64(ext[c, j] * scale) - np.int64(ext[c, j - 1] * scale)
+    return np.uint64(2 * d) if d >= 0 else np.uint64(-2 * d - 1)
+
+
+@njit(nogil=True)
 def costs(ext, start, h, iq, iv, pc, pr, base, integ, copy, copyneg):
-    """Sum of residual bit lengths over extended rows ``start..`` of: the four base modes of
-    every column (``base`` (4, w)), INTEGRAL of columns ``iq`` with rates ``iv`` (``integ``;
-    skipped if h is NaN), COPY and COPYNEG of the pairs (``pc``, ``pr``)."""
+    """Sum of residual bit lengths over extended rows ``start..`` of: the four base modes
+    and FIXED of every column (``base`` (5, w); FIXED -1 where it does not apply),
+    INTEGRAL of columns ``iq`` with rates ``iv`` (``integ``; skipped if h is NaN), COPY and
+    COPYNEG of the pairs (``pc``, ``pr``)."""
     U = ext.view(np.uint64)
     f1 = np.empty(1)
     u1 = f1.view(np.uint64)
@@ -88,6 +128,15 @@ def costs(ext, start, h, iq, iv, pc, pr, base, integ, copy, copyneg):
             for j in range(start, m):
                 s += _bitlen(_residual(mode, U, ext, c, 0, j, h, f1, u1), f1, u1)
             base[mode, c] = s
+        sc = fixed_scale(U, c, start - 1, m, f1, u1)
+        if sc < 0:
+            base[4, c] = -1
+        else:
+            scale = 2.0 ** sc
+            s = 0
+            for j in range(start, m):
+                s += _bitlen(_fixed_residual(ext, c, j, scale), f1, u1)
+            base[4, c] = s
     if h == h:
         for i in range(iq.shape[0]):
             s = 0
@@ -122,7 +171,9 @@ def integral_costs(ext, start, h, iq, iv, out):
 def residual_planes(ext, mode, ref, h, out, offset):
     """Column table and byte planes of a block into ``out[offset:]``; returns the end.
 
-    ``ext`` (w, HISTORY + n) holds the state rows then the block's rows, column-major."""
+    ``ext`` (w, HISTORY + n) holds the state rows then the block's rows, column-major.  A
+    FIXED column takes its scale from this block (and the row before it), or DELTA if it
+    has none (``fixed_scale``): the table says which."""
     U = ext.view(np.uint64)
     f1 = np.empty(1)
     u1 = f1.view(np.uint64)
@@ -134,10 +185,21 @@ def residual_planes(ext, mode, ref, h, out, offset):
         mc = mode[c]
         rc = ref[c]
         acc = _ZERO
-        for k in range(n):
-            r = _residual(mc, U, ext, c, rc, k + HISTORY, h, f1, u1)
-            res[c, k] = r
-            acc |= r
+        if mc == FIXED:
+            rc = fixed_scale(U, c, HISTORY - 1, m, f1, u1)
+            if rc < 0:
+                mc = DELTA
+        if mc == FIXED:
+            scale = 2.0 ** rc
+            for k in range(n):
+                r = _fixed_residual(ext, c, k + HISTORY, scale)
+                res[c, k] = r
+                acc |= r
+        else:
+            for k in range(n):
+                r = _residual(mc, U, ext, c, rc, k + HISTORY, h, f1, u1)
+                res[c, k] = r
+                acc |= r
         mask = 0
         for p in range(8):
             if (acc >> np.uint64(8 * p)) & _FF:
@@ -146,7 +208,7 @@ def residual_planes(ext, mode, ref, h, out, offset):
         q = offset + 4 * c  # table entry: mode u8, plane mask u8, reference u16
         out[q] = mc
         out[q + 1] = mask
-        rr = rc if mc >= INTEGRAL else 0
+        rr = rc if mc >= INTEGRAL else 0  # FIXED: the scale s
         out[q + 2] = rr & 0xFF
         out[q + 3] = (rr >> 8) & 0xFF
     pos = offset + 4 * w
@@ -178,7 +240,7 @@ def encode_block(state, rows, mode, ref, h, out, offset):
             ext[c, HISTORY + k] = rows[k, c]
     for i in range(4):
         out[offset + i] = _MAGIC[i]
-    pos = _put(out, offset + 4, 1, 2)  # codec version
+    pos = _put(out, offset + 4, VERSION, 2)
     pos = _put(out, pos, w, 2)
     pos = _put(out, pos, n, 4)
     pos = _put(out, pos, 0, 4)

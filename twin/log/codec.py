@@ -17,13 +17,14 @@ Byte layout of a block (little-endian; docs/logging.md has the same table):
 offset    size    field
 ========  ======  =============================================================
 0         4       magic ``b"TWTB"``
-4         2       codec version (1)
+4         2       codec version (2; a decoder reads 1 too: no FIXED mode)
 6         2       width ``w`` (columns)
 8         4       ``n`` (rows)
 12        4       reserved, 0
 16        8       ``h`` (float64): the step of the INTEGRAL predictor, NaN if unused
 24        4 w     per column: mode (u8), plane mask (u8, bit p set = byte plane p
-                  stored), reference column (u16, 0 if the mode has none)
+                  stored), reference column (u16, 0 if the mode has none; FIXED: its
+                  scale s)
 24 + 4 w  k n     the stored planes, from plane 7 (most significant byte) down to
                   plane 0, within a plane the columns in order, ``n`` bytes each
                   (byte p of the column's residuals, rows in order); ``k`` = number
@@ -41,9 +42,14 @@ uint64), arithmetic modulo 2**64, ``zz`` the zigzag map of a signed difference
   ``integrates`` pairs of the layout: a joint position and its velocity)
 - COPY (5): ``zz(u[k] - u_ref[k])``; COPYNEG (6): ``zz(u[k] - (u_ref[k] ^ 2**63))``, the
   reference's negation (the mapped pose of the master is often a signed permutation of it)
+- FIXED (7, codec version 2): the values are ``k * 2**-s`` with integers ``|k| < 2**53``
+  (the scale ``s`` in the reference field; the smallest that holds for the block and the
+  row before it); the residual is ``zz(k[k] - k[k-1])`` of those integers.  Quantized
+  readings are such: the F/T sensor's 2**-9 N, a wall-clock difference's 2**-37 s.  Their
+  bit patterns jump with every change of exponent, the integers do not.
 
 The reference of COPY and COPYNEG is an earlier column; that of INTEGRAL is a column whose
-own mode is RAW..DELTA3, so a decoder resolves every reference in column order.
+own mode is RAW..DELTA3 or FIXED, so a decoder resolves every reference in column order.
 """
 
 from __future__ import annotations
@@ -57,12 +63,16 @@ from .ticks import TickLayout
 __all__ = ["BlockDecoder", "BlockEncoder", "CodecError", "MAGIC", "VERSION", "MODE_NAMES"]
 
 MAGIC = b"TWTB"
-VERSION = 1
+VERSION = 2
+VERSIONS = (1, 2)  # read
 HISTORY = 3  # rows of state carried across blocks (DELTA3 needs three)
 CHOICE_ROWS = 32  # rows on which the predictors are ranked
-RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG = range(7)
-MODE_NAMES = ("raw", "delta", "delta2", "delta3", "integral", "copy", "copyneg")
-_BASE = 4  # modes below this need no other column
+RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED = range(8)
+MODE_NAMES = ("raw", "delta", "delta2", "delta3", "integral", "copy", "copyneg", "fixed")
+_BASE = 4  # modes below this need no other column; FIXED (7) needs none either
+_LAST_MODE = {1: COPYNEG, 2: FIXED}  # per codec version
+
+MAX_SCALE = 1023  # FIXED: the largest scale s (2**s a finite float64)
 
 _HEADER = struct.Struct("<4sHHIId")
 _COLUMN = np.dtype([("mode", "u1"), ("planes", "u1"), ("ref", "<u2")])
@@ -208,15 +218,17 @@ class BlockEncoder:
         ``CHOICE_ROWS`` rows of this block (enough to rank predictors)."""
         w = self.width
         start = max(HISTORY, ext.shape[1] - CHOICE_ROWS)
-        cost = np.zeros((4, w), dtype=np.int64)
+        cost = np.zeros((5, w), dtype=np.int64)  # RAW..DELTA3, FIXED (-1: not exact)
         c_int = np.zeros(self._iq.size, dtype=np.int64)
         c_pos = np.zeros(self._pc.size, dtype=np.int64)
         c_neg = np.zeros(self._pc.size, dtype=np.int64)
         self._k.costs(ext, start, h, self._iq, self._iv, self._pc, self._pr, cost, c_int,
                       c_pos, c_neg)
         everything = np.arange(w)
-        mode = cost.argmin(axis=0).astype(np.uint8)  # ties: the simpler predictor
+        mode = cost[:4].argmin(axis=0).astype(np.uint8)  # ties: the simpler predictor
         best = cost[mode, everything]
+        fixed = (cost[4] >= 0) & (cost[4] < best)
+        mode[fixed], best[fixed] = FIXED, cost[4, fixed]
         ref = np.zeros(w, dtype=np.int64)
         if self._iq.size and np.isfinite(h):
             iq, iv = self._iq, self._iv
@@ -256,9 +268,9 @@ class BlockDecoder:
         if len(buf) < _HEADER.size:
             raise CodecError(f"tick block of {len(buf)} bytes is shorter than its header")
         magic, version, w, n, _, h = _HEADER.unpack_from(buf)
-        if magic != MAGIC or version != VERSION:
-            raise CodecError(f"not a tick block of codec version {VERSION} (magic {magic!r}, "
-                             f"version {version})")
+        if magic != MAGIC or version not in VERSIONS:
+            raise CodecError(f"not a tick block of codec version {' or '.join(map(str, VERSIONS))}"
+                             f" (magic {magic!r}, version {version})")
         if w != self.width:
             raise CodecError(f"tick block of {w} columns, the layout has {self.width}")
         off = _HEADER.size
@@ -273,8 +285,9 @@ class BlockDecoder:
         planes[stored] = np.frombuffer(buf, dtype=np.uint8, count=k * n, offset=off).reshape(k, n)
         R = np.ascontiguousarray(planes[::-1].transpose(1, 2, 0)).view(np.uint64)[:, :, 0]
         modes, refs = table["mode"], table["ref"].astype(np.intp)
-        if modes.max(initial=0) > COPYNEG:
-            raise CodecError(f"unknown predictor mode {int(modes.max())}")
+        if modes.max(initial=0) > _LAST_MODE[version]:
+            raise CodecError(f"unknown predictor mode {int(modes.max())} for codec version "
+                             f"{version}")
         D = _unzz(R)
         S = self._state
         U = np.empty((w, n), dtype=np.uint64)
@@ -291,10 +304,21 @@ class BlockDecoder:
             if mode >= DELTA2:  # continue the first difference
                 d = np.cumsum((s2 - s1) + d, axis=1, dtype=np.uint64)
             U[sel] = s2 + d
-        for c in np.flatnonzero(modes >= _BASE):
+        for c in np.flatnonzero(modes == FIXED):
+            s = int(refs[c])
+            if s > MAX_SCALE:
+                raise CodecError(f"column {c}: FIXED scale {s} over {MAX_SCALE}")
+            prev = float(S[c, 2:3].view(np.float64)[0]) * 2.0 ** s
+            if not (abs(prev) < 2.0 ** 53 and prev == int(prev)):
+                raise CodecError(f"column {c}: FIXED (scale {s}) after a value that is not "
+                                 f"k * 2**-{s}")
+            k = np.uint64(int(prev) % 2**64) + np.cumsum(D[c], dtype=np.uint64)  # mod 2**64
+            k = k.view(np.int64)
+            U[c] = np.ldexp(k.astype(np.float64), -s).view(np.uint64)
+        for c in np.flatnonzero((modes >= _BASE) & (modes != FIXED)):
             mode, r = modes[c], refs[c]
             if mode == INTEGRAL:
-                if not (0 <= r < w) or modes[r] >= _BASE:
+                if not (0 <= r < w) or (_BASE <= modes[r] < FIXED):
                     raise CodecError(f"column {c}: INTEGRAL needs a base reference column, "
                                      f"got {r}")
                 U[c] = _integrate(S[c, 2], U[r].view(np.float64) * h, D[c])

@@ -27,6 +27,7 @@ import math
 import os
 import platform
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -577,10 +578,32 @@ def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: li
                              np.empty(2, dtype=np.int64))
 
 
+#: The writer thread's nice value (Linux: per thread).  At the loop's own priority the
+#: scheduler often wakes the writer on the loop's CPU, where it preempts the loop: on the
+#: 2-CPU reference VM 3 of 8 benchmark runs went 20 % slower that way, none of 5 at nice 19
+#: (benchmarks/loop.py, docs/logging.md).  At most one block is in flight, so a starved
+#: writer holds up the loop (write_block waits), which then frees the CPU for it.
+WRITER_NICE = 19
+
+
+def _lower_priority() -> None:
+    """Give the calling thread the nice value WRITER_NICE, where the OS has per-thread nice
+    values (Linux); elsewhere, or if refused, nothing."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, max(os.getpriority(os.PRIO_PROCESS, tid),
+                                                 WRITER_NICE))
+    except OSError:
+        pass
+
+
 def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                    chunk: _ChunkBuilder, events_id: int) -> None:
     """Take items off the queue in order and write them; on a failure keep only trying to
     finish the file (the caller sees the failure at its next call)."""
+    _lower_priority()
     events: list[tuple[int, bytes]] = []  # events outside blocks, written with the next chunk
     while True:
         with sh.cond:
