@@ -9,6 +9,7 @@ import struct
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -201,6 +202,18 @@ def test_a_fixed_column_that_stops_being_exact_falls_back_in_that_block():
     assert modes == [[codec.FIXED] * 2, [codec.DELTA, codec.FIXED], [codec.FIXED, codec.DELTA]]
     got = np.concatenate([dec.decode(b.tobytes()) for b in blocks])
     assert np.array_equal(bits(got), bits(rows))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice: Linux")
+def test_the_writer_thread_runs_at_a_low_priority(tmp_path):
+    from twin.log.writer import WRITER_NICE
+
+    with RunLogger(tmp_path / "a.mcap", {}) as log:
+        log.write_block(odd_rows(3))
+        log.flush()
+        tid = log._thread.native_id
+        assert os.getpriority(os.PRIO_PROCESS, tid) == max(WRITER_NICE, os.nice(0))
+        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == os.nice(0)
 
 
 def test_blocks_of_codec_version_1_are_still_read():
