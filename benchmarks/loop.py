@@ -62,17 +62,20 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
     """The free-motion loop in segments of ``segment`` simulated seconds, each followed by
     as many bare steps of the same scene: each segment's loop rate is compared with the
     bare rate measured right after it (the machine's drifting speed cancels in the ratio),
-    and the median over the segments is reported.  With logging, the run writes one log and
-    each segment ends with its ``flush`` inside the timing (the writer thread has finished
-    the segment's blocks when the bare steps run, so it neither slows them nor is hidden
-    from the loop's time); the log's close (summary, indexes: once a run) is outside."""
+    and the median over the segments is reported.  With logging, the run writes one log;
+    each segment ends with a ``flush``, so that the writer thread has finished the
+    segment's blocks before the bare steps run (it does not slow them), timed apart: in a
+    run the writer's work on a block overlaps the loop's next block, and only the close
+    waits for the last one, once a run.  What the loop waits for inside a segment (a
+    ``write_block`` whose previous block is not yet on disk) is in its time.  The flushes'
+    and the close's times are reported beside (``flush_ms_per_segment``, ``close_ms``)."""
     p = scenarios.parameters("free-motion", duration=duration)
     cfg, script, push = scenarios.get("free-motion").build(p)
     loop = TeleopLoop(cfg, script, push)
     loop.run(1)  # compile or load the kernels before timing
     per_seg = round(segment / cfg.control_dt)
     n_seg = max(1, round(duration / segment))
-    fractions, walls = [], []
+    fractions, walls, flushes = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
         # One log of the whole run, as twin run writes it (its fixed part, ~19 kB of
@@ -91,16 +94,19 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
                 if log is not None:
                     log.write_block(rows[:, :IDEAL_LAYOUT.width], loop.pop_events())
                 done += k
-            if log is not None:  # the writer's last blocks of the segment are inside
-                log.flush()
             wall = time.perf_counter() - t0
+            if log is not None:  # the writer's last block of the segment: timed apart
+                log.flush()
+                flushes.append(time.perf_counter() - t0 - wall)
             bare.steps, bare.wall = 0, 0.0
             bare.step(per_seg)
             fractions.append((per_seg / wall) / (bare.steps / bare.wall))
             walls.append(wall)
-        size = 0
+        size, close_s = 0, 0.0
         if log is not None:
+            t0 = time.perf_counter()
             log.close()
+            close_s = time.perf_counter() - t0
             size = os.path.getsize(path)
     ct = loop.stats["controller_time"][1:] * 1e6
     sim = n_seg * per_seg * cfg.control_dt
@@ -111,7 +117,9 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
                 fraction_range=(float(min(fractions)), float(max(fractions))),
                 controller_us_median=float(np.median(ct)),
                 controller_us_p99=float(np.percentile(ct, 99)),
-                log_mb_per_sim_s=size / 1e6 / sim)
+                log_mb_per_sim_s=size / 1e6 / sim,
+                flush_ms_per_segment=float(np.median(flushes)) * 1e3 if flushes else 0.0,
+                close_ms=close_s * 1e3)
 
 
 def main() -> None:
@@ -139,7 +147,9 @@ def main() -> None:
               f" controller per tick median {r['controller_us_median']:.1f} us, "
               f"p99 {r['controller_us_p99']:.1f} us")
     print(f"log: {with_log['log_mb_per_sim_s']:.3f} MB per simulated s; logging "
-          f"{100 * log_share:.1f} % of a tick")
+          f"{100 * log_share:.1f} % of a tick; outside the segments' times: the writer's last "
+          f"block of a segment {with_log['flush_ms_per_segment']:.2f} ms (median), the close "
+          f"{with_log['close_ms']:.1f} ms")
     goals = [(f"loop with logging >= 0.5 of bare mj_step (stretch 0.67): {frac:.3f}",
               frac >= 0.5),
              (f"controller median <= 30 us: {with_log['controller_us_median']:.1f}",

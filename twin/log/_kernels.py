@@ -433,6 +433,26 @@ def message_indexes(idx_cid, idx_t, idx_off, nmsg, base, out, chan_off, counts, 
     return pos
 
 
+@njit(nogil=True)
+def take_block(rows, block, t_last, max_block):
+    """Copy ``rows`` (n, w) into ``block`` if their times (column 0) are in order: the first
+    >= ``t_last``, non-decreasing, the last at most ``max_block`` after the first (NaN
+    fails); True if copied.  ``RunLogger.write_block``'s checks and copy in one call: the
+    same numpy steps from Python cost about 27 us a block right after a compiled block of
+    ticks (the interpreter's code and data cold), 5 us warm."""
+    n = rows.shape[0]
+    t0 = rows[0, 0]
+    if not (t0 >= t_last and rows[n - 1, 0] - t0 <= max_block):
+        return False
+    for k in range(1, n):
+        if not (rows[k, 0] >= rows[k - 1, 0]):
+            return False
+    for k in range(n):
+        for c in range(rows.shape[1]):
+            block[k, c] = rows[k, c]
+    return True
+
+
 def _quiet(fn):
     """With NUMBA_DISABLE_JIT=1 the kernels run as Python on numpy scalars, where the uint64
     wrap-around they rely on warns; compiled code does not."""
@@ -448,6 +468,6 @@ def _quiet(fn):
 
 if not JIT_ENABLED:
     for _name in ("costs", "integral_costs", "residual_planes", "encode_block",
-                  "block_records", "message_indexes"):
+                  "block_records", "message_indexes", "take_block"):
         globals()[_name] = _quiet(globals()[_name])
     del _name

@@ -26,12 +26,12 @@ import importlib.metadata
 import math
 import os
 import platform
+import queue
 import signal
 import sys
 import threading
 import time
 import warnings
-from collections import deque
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -101,14 +101,20 @@ def _check_event(t: Any, level: Any, text: Any) -> int:
 
 
 class _Shared:
-    """What the caller's thread and the writer thread share (under ``cond``).  The writer
-    thread holds this and the file, never the RunLogger, so a dropped logger can still be
-    garbage-collected (and then finishes its file)."""
+    """What the caller's thread and the writer thread share.  The writer thread holds this
+    and the file, never the RunLogger, so a dropped logger can still be garbage-collected
+    (and then finishes its file).
+
+    The hand-over is C-level (a ``SimpleQueue``, a plain lock): after a compiled block of
+    ticks the interpreter's code and data are cold, and a ``Condition``'s Python took
+    13 us a block there (2 us warm)."""
 
     def __init__(self):
-        self.cond = threading.Condition()
-        self.items: deque = deque()
-        self.pending = 0  # blocks handed over and not yet on disk
+        self.items: queue.SimpleQueue = queue.SimpleQueue()
+        #: held from a block's hand-over until it is on disk (the writer releases it): at
+        #: most one block in flight
+        self.in_flight = threading.Lock()
+        self.lock = threading.Lock()  # the counters below and ``failure``
         self.failure: BaseException | None = None
         self.rows_on_disk = 0
         self.t_on_disk = float("nan")  # time of the last row on disk
@@ -280,6 +286,9 @@ class RunLogger:
             _end_unstarted(writer, e)
             raise
         try:
+            from . import _kernels  # numba: only the writer needs it
+
+            self._take = _kernels.take_block
             encoder = codec.BlockEncoder(layout, search_every)
             chunk = _ChunkBuilder(fox, ticks_id, fox_ids, self._rate,
                                   list(zip(derived, derived_ids, strict=True)), derived_every)
@@ -358,30 +367,26 @@ class RunLogger:
                 f"write_block: expected an (n >= 1, {self._width}) float64 array, got "
                 f"{type(rows).__name__} {getattr(rows, 'dtype', '')} "
                 f"{getattr(rows, 'shape', '')}")
-        t = rows[:, 0]
-        t0, t1 = float(t[0]), float(t[-1])
-        if not (t0 >= self._t_last and t1 - t0 <= self._max_block) or (
-                len(t) > 1 and not (t[1:] >= t[:-1]).all()):
-            raise LogValidationError(self._time_problem(t))
         ev = [(_check_event(et, lvl, txt), lvl, txt) for et, lvl, txt in events] if events \
             else ()
         n = len(rows)
         sh = self._shared
         self._critical = True
         try:
-            with sh.cond:
-                while sh.pending and sh.failure is None:
-                    sh.cond.wait()
+            sh.in_flight.acquire()  # the previous block is on disk
+            try:
                 self._check_failure()
                 # the writer is done with the buffer: reuse it (no allocation, no page faults)
                 if self._buffer.shape[0] < n:
                     self._buffer = np.empty((n, self._width))
                 block = self._buffer[:n]
-                np.copyto(block, rows)
-                sh.items.append(("block", block, ev))
-                sh.pending += 1
-                sh.cond.notify_all()
-            self._t_last = t1
+                if not self._take(rows, block, self._t_last, self._max_block):
+                    raise LogValidationError(self._time_problem(rows[:, 0]))
+            except BaseException:
+                sh.in_flight.release()  # nothing handed over
+                raise
+            sh.items.put(("block", block, ev))
+            self._t_last = float(block[n - 1, 0])
             self._rows += n
         finally:
             self._critical = False
@@ -430,10 +435,8 @@ class RunLogger:
         sh = self._shared
         self._critical = True
         try:
-            with sh.cond:
-                self._check_failure()
-                sh.items.append(item)
-                sh.cond.notify_all()
+            self._check_failure()
+            sh.items.put(item)
         finally:
             self._critical = False
         if self._pending_signal is not None:
@@ -468,9 +471,8 @@ class RunLogger:
                 "status": status, "reason": reason, "t_end": self._t_last,
                 "rows": self._rows})
             items.append(("close", run_end))
-            with sh.cond:
-                sh.items.extend(items)
-                sh.cond.notify_all()
+            for item in items:
+                sh.items.put(item)
             self._closed = True
             self.status = status
             while self._thread.is_alive():
@@ -511,7 +513,7 @@ class RunLogger:
         """The writer thread's work so far: blocks written, its CPU time (s), bytes on disk,
         rows on disk and the time of the last of them."""
         sh = self._shared
-        with sh.cond:
+        with sh.lock:
             return {"blocks": sh.blocks, "cpu_s": sh.cpu_s, "bytes": sh.bytes,
                     "rows_on_disk": sh.rows_on_disk, "t_on_disk": sh.t_on_disk}
 
@@ -572,6 +574,9 @@ def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: li
                                                         *encoder.plan(rows))
     from . import _kernels
 
+    buf = np.empty((2, layout.width))
+    _kernels.take_block(rows, buf, 0.0, 1.0)  # a block of rows, and a view of wider rows
+    _kernels.take_block(np.zeros((2, layout.width + 1))[:, :layout.width], buf, 0.0, 1.0)
     idx = np.zeros((3, 1), dtype=np.int64)
     _kernels.message_indexes(idx[0], idx[1], idx[2], 1, 0, np.empty(64, dtype=np.uint8),
                              np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64),
@@ -606,16 +611,15 @@ def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
     _lower_priority()
     events: list[tuple[int, bytes]] = []  # events outside blocks, written with the next chunk
     while True:
-        with sh.cond:
-            while not sh.items:
-                sh.cond.wait()
-            item = sh.items.popleft()
+        item = sh.items.get()
         kind = item[0]
         cpu = time.thread_time()
         try:
             if sh.failure is not None and kind != "close":
                 if kind == "flush":
                     item[1].set()
+                elif kind == "block":
+                    sh.in_flight.release()
                 continue
             if kind == "block":
                 _, rows, block_events = item
@@ -625,13 +629,12 @@ def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                 extra.extend((events_id, tn, data) for tn, data in events)
                 events.clear()
                 chunk.write(writer, encoder.state, rows, mode, ref, h, extra)
-                with sh.cond:
-                    sh.pending -= 1
+                with sh.lock:
                     sh.blocks += 1
                     sh.rows_on_disk += len(rows)
                     sh.t_on_disk = float(rows[-1, 0])
                     sh.bytes = writer.position
-                    sh.cond.notify_all()
+                sh.in_flight.release()
             elif kind == "event":
                 _, tn, lvl, txt = item
                 events.append((tn, encode_log(tn, lvl, txt)))
@@ -648,18 +651,18 @@ def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                 writer.finish()
                 return
         except BaseException as e:  # noqa: BLE001 - kept for the caller, who re-raises it
-            with sh.cond:
+            with sh.lock:
                 if sh.failure is None:
                     sh.failure = e
-                sh.pending = 0
-                sh.cond.notify_all()
+            if kind == "block" and sh.in_flight.locked():  # failed before its release
+                sh.in_flight.release()
             if kind == "flush":
                 item[1].set()
             if kind == "close":
                 writer.close()
                 return
         finally:
-            with sh.cond:
+            with sh.lock:
                 sh.cpu_s += time.thread_time() - cpu
                 sh.bytes = writer.position
 

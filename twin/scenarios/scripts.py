@@ -69,6 +69,10 @@ class SegmentScript:
     the peak rate is close to amp * omega).  After the last segment the hand rests at home.
     Both calls evaluate the compiled :func:`segment_motion`."""
 
+    #: ``batch(ts)`` is a function of each time alone (no state, no input but t): the loop
+    #: evaluates it many blocks ahead (twin.teleop.loop.AHEAD_BLOCKS)
+    time_only = True
+
     def __init__(self, home: ArrayLike, segments: Iterable[Segment], seg_time: float) -> None:
         self.home = np.ascontiguousarray(home, dtype=float)
         self.segments = list(segments)
@@ -106,6 +110,10 @@ def free_motion_script(p: dict[str, ParamValue], home: ArrayLike | None = None) 
 
 class HoldThenRelease:
     """The hand holds the stylus at ``T_hold`` until ``release_at``, then lets go."""
+
+    #: ``batch(ts)`` is a function of each time alone (no state, no input but t): the loop
+    #: evaluates it many blocks ahead (twin.teleop.loop.AHEAD_BLOCKS)
+    time_only = True
 
     def __init__(self, T_hold: ArrayLike, release_at: float) -> None:
         self.T = np.asarray(T_hold, float)
@@ -145,6 +153,10 @@ def push_profile(t: float, start: float, ramp: float, hold: float, peak: float) 
 class DownAndPress:
     """Move the stylus straight down by ``depth`` (m, along -j of {B}) with a smooth
     (cosine) profile over ``approach`` s, hold for ``hold`` s, then come back up."""
+
+    #: ``batch(ts)`` is a function of each time alone (no state, no input but t): the loop
+    #: evaluates it many blocks ahead (twin.teleop.loop.AHEAD_BLOCKS)
+    time_only = True
 
     def __init__(self, home: ArrayLike, depth: float, approach: float, hold: float) -> None:
         self.home = np.asarray(home, float)

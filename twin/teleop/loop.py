@@ -74,6 +74,7 @@ SPEED_EVENT_TICKS = 20
 #: Ticks per block: the log's unit of loss (a killed run loses at most two blocks, 100 ms).
 BLOCK_TICKS = 50
 NOISE_ROWS = 20 * BLOCK_TICKS  # F/T noise rows drawn at once
+AHEAD_BLOCKS = 20  # blocks of a time-only script evaluated at once (_ahead_inputs)
 
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
@@ -293,6 +294,8 @@ class TeleopLoop:
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
+        self._ahead: tuple | None = None  # (ts, T, twist, active) of a time-only script
+        self._ahead_i = 0
         net = cfg.network
         if net.architecture != "direct" and not cfg.master.feedback:
             raise ValueError(f"architecture: {net.architecture} renders the force its ports "
@@ -396,18 +399,48 @@ class TeleopLoop:
         self._noise = np.ascontiguousarray(np.concatenate([left, new]))
         self._ls[K.LS_NOISE_CURSOR] = 0.0
 
+    def _script_inputs(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T, twist, active) of the operator's script at the times ``ts``, checked."""
+        n = len(ts)
+        T, tw, act = _script_block(self.script, ts)
+        if np.shape(T) != (n, 4, 4) or np.shape(tw) != (n, 6) or np.shape(act) != (n,):
+            raise ValueError(f"script: batch() of {n} times must return (T ({n}, 4, 4), "
+                             f"twist ({n}, 6), active ({n},)), got shapes "
+                             f"{np.shape(T)}, {np.shape(tw)}, {np.shape(act)}")
+        return (np.ascontiguousarray(T, dtype=float), np.ascontiguousarray(tw, dtype=float),
+                np.ascontiguousarray(act, dtype=float))
+
+    def _ahead_inputs(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The script's (T, twist, active) of the next ``n`` ticks, out of the
+        ``AHEAD_BLOCKS`` blocks evaluated at once (a script whose ``time_only`` says its
+        batch is a function of each time alone): the Python around a call, cold after a
+        compiled block, costs more than the call's work (51 us a block, 16 us warm).  The
+        times are the loop's own sequential sums from the chunk's first (``_block_times``),
+        so a block's slice holds exactly what a call for the block would give."""
+        t_now = self._ls[K.LS_TIME]
+        a = self._ahead
+        if a is not None:
+            i = self._ahead_i
+            if not (i < len(a[0]) and a[0][i] == t_now):
+                i = int(np.searchsorted(a[0], t_now))
+            if i + n <= len(a[0]) and a[0][i] == t_now:
+                self._ahead_i = i + n
+                return a[1][i:i + n], a[2][i:i + n], a[3][i:i + n]
+        steps = np.full(AHEAD_BLOCKS * BLOCK_TICKS, self.model.opt.timestep)
+        steps[0] = t_now
+        ts = np.cumsum(steps)  # t_k+1 = t_k + dt, as mj_step2 adds (and _block_times)
+        self._ahead = (ts, *self._script_inputs(ts))
+        self._ahead_i = n
+        return self._ahead[1][:n], self._ahead[2][:n], self._ahead[3][:n]
+
     def _block_inputs(self, n: int) -> tuple[tuple, np.ndarray]:
         """The operator's (``op``) and the push's inputs of the next ``n`` ticks, and the
         F/T noise they need."""
-        ts = self._block_times(n)
+        ahead = self.operator is not None and getattr(self.script, "time_only", False) is True
+        ts = None if ahead and self.push is None else self._block_times(n)
         if self.operator is not None:
-            T, tw, act = _script_block(self.script, ts)
-            if np.shape(T) != (n, 4, 4) or np.shape(tw) != (n, 6) or np.shape(act) != (n,):
-                raise ValueError(f"script: batch() of {n} times must return (T ({n}, 4, 4), "
-                                 f"twist ({n}, 6), active ({n},)), got shapes "
-                                 f"{np.shape(T)}, {np.shape(tw)}, {np.shape(act)}")
-            op = (self._op_prm, np.ascontiguousarray(T), np.ascontiguousarray(tw),
-                  np.ascontiguousarray(act, dtype=float), self._op_sc, self._op_wrench)
+            T, tw, act = self._ahead_inputs(n) if ahead else self._script_inputs(ts)
+            op = (self._op_prm, T, tw, act, self._op_sc, self._op_wrench)
         else:
             op = (self._op_prm, np.zeros((1, 4, 4)), np.zeros((1, 6)), np.zeros(1),
                   self._op_sc, self._op_wrench)
