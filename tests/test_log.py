@@ -9,7 +9,6 @@ import struct
 import subprocess
 import sys
 import textwrap
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -204,16 +203,75 @@ def test_a_fixed_column_that_stops_being_exact_falls_back_in_that_block():
     assert np.array_equal(bits(got), bits(rows))
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice: Linux")
-def test_the_writer_thread_runs_at_a_low_priority(tmp_path):
-    from twin.log.writer import WRITER_NICE
+def test_a_log_of_format_2_is_still_read(tmp_path, monkeypatch):
+    import twin.log.writer as writer
 
-    with RunLogger(tmp_path / "a.mcap", {}) as log:
-        log.write_block(odd_rows(3))
-        log.flush()
-        tid = log._thread.native_id
-        assert os.getpriority(os.PRIO_PROCESS, tid) == max(WRITER_NICE, os.nice(0))
-        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == os.nice(0)
+    monkeypatch.setattr(writer, "LOG_FORMAT", "2")
+    rows = odd_rows(60)
+    write(tmp_path / "f2.mcap", rows)
+    run = read_run(tmp_path / "f2.mcap")
+    assert run.metadata["scenario"]["log_format"] == "2"
+    assert np.array_equal(bits(run.rows()), bits(rows))
+
+
+def test_fixed_columns_as_references_and_at_their_limits():
+    """FIXED columns serve as INTEGRAL and COPY references; a scale of 1023 is exact; a -0.0
+    or a subnormal in the row before the block is not (DELTA then); a table that says a
+    scale over 1023 is refused."""
+    rows = quantized_rows(150)
+    q, v = L.column("/slave/joint_state", "position"), L.column("/slave/joint_state", "velocity")
+    rates = np.random.default_rng(5).integers(-300, 301, (150, 6))
+    rows[:, v:v + 6] = np.cumsum(rates, axis=0) * 2.0 ** -9  # crossing zero
+    for k in range(1, 150):  # exact Euler integrals of quantized rates
+        rows[k, q:q + 6] = rows[k - 1, q:q + 6] + 0.001 * rows[k, v:v + 6]
+    f, w = L.column("/slave/wrench", "force"), L.column("/master/wrench_cmd", "force")
+    rows[:, w:w + 3] = rows[:, f:f + 3]  # the reading a copy of the (earlier) rendered force
+    tiny, big = L.column("/closure", "violation_max"), L.column("/master/motors", "current")
+    rows[:, tiny] = np.array([3, 5, -7, 0] * 38)[:150] * 2.0 ** -1023  # normal: >= 2**-1022
+    rows[:, big + 1:big + 3] = np.cumsum(rates[:, :2], axis=0) * 2.0 ** -9
+    rows[49, big + 1] = -0.0  # the row before block 2
+    rows[99, big + 2] = 5e-324  # a subnormal, the row before block 3
+    enc, dec = codec.BlockEncoder(L, search_every=1), codec.BlockDecoder(L.width)
+    blocks = [enc.encode(rows[s:s + 50]).tobytes() for s in (0, 50, 100)]
+    tables = [table_of(b) for b in blocks]
+    for t in tables:
+        assert (t["mode"][v:v + 6] == codec.FIXED).all()
+        assert (t["mode"][q:q + 6] == codec.INTEGRAL).all()
+        assert (t["ref"][q:q + 6] == v + np.arange(6)).all()
+        assert (t["mode"][w:w + 3] == codec.FIXED).all()  # the earlier column
+        assert (t["mode"][f:f + 3] == codec.COPY).all()
+        assert (t["ref"][f:f + 3] == w + np.arange(3)).all()
+        assert t["mode"][tiny] == codec.FIXED and t["ref"][tiny] == 1023
+    assert [t["mode"][big + 1] == codec.FIXED for t in tables] == [False, False, True]
+    assert [t["mode"][big + 2] == codec.FIXED for t in tables] == [True, False, False]
+    got = np.concatenate([dec.decode(b) for b in blocks])
+    assert np.array_equal(bits(got), bits(rows))
+    bad = bytearray(blocks[0])
+    struct.pack_into("<H", bad, 24 + 4 * tiny + 2, 1024)
+    with pytest.raises(codec.CodecError, match="FIXED scale 1024 over 1023"):
+        codec.BlockDecoder(L.width).decode(bytes(bad))
+
+
+def test_fixed_takes_integers_below_2_53_only():
+    """|k| = 2**53 - 1 (here k * 2**-9) is FIXED's largest integer: exact through the encoder
+    and decoder when the mode is forced; 2**53 is refused (DELTA in its place)."""
+    from twin.log import _kernels
+
+    n, w = 4, 3
+    rows = np.zeros((n, w))
+    rows[:, 0] = np.arange(n) * 1e-3
+    rows[:, 1] = (2.0 ** 53 - 1 - np.array([0, 7, 3, 900])) * 2.0 ** -9
+    rows[:, 2] = -rows[:, 1]
+    rows[2, 2] = -(2.0 ** 53) * 2.0 ** -9
+    mode = np.array([codec.DELTA, codec.FIXED, codec.FIXED], dtype=np.uint8)
+    out = np.empty(24 + 4 * w + 8 * w * n, dtype=np.uint8)
+    end = _kernels.encode_block(np.zeros((w, codec.HISTORY)), rows, mode,
+                                np.zeros(w, dtype=np.int64), float("nan"), out, 0)
+    table = np.frombuffer(out[:end].tobytes(), dtype=codec._COLUMN, count=w, offset=24)
+    assert table["mode"].tolist() == [codec.DELTA, codec.FIXED, codec.DELTA]
+    assert table["ref"][1] == 9
+    got = codec.BlockDecoder(w).decode(out[:end].tobytes())
+    assert np.array_equal(bits(got), bits(rows))
 
 
 def test_blocks_of_codec_version_1_are_still_read():
@@ -620,6 +678,63 @@ def test_a_writer_thread_failure_reaches_the_caller(tmp_path, monkeypatch):
     assert run.complete and run.rows().shape == (0, L.width)
 
 
+def test_a_block_behind_a_failed_item_is_released(tmp_path, monkeypatch):
+    """The writer fails on a metadata record; the block queued behind it is let go (not
+    written), so the next hand-over raises the failure instead of waiting forever."""
+    import threading
+    import time
+
+    log = RunLogger(tmp_path / "a.mcap")
+    writer = log._thread._args[1]  # the thread's McapWriter
+
+    def broken(name, values):
+        time.sleep(0.2)  # meanwhile the first block is queued behind this record
+        raise OSError("disk full")
+
+    monkeypatch.setattr(writer, "add_metadata", broken)
+    rows = golden_rows("idle")
+    log.add_metadata("extra", {"a": 1})
+    result = []
+
+    def hand_over():
+        try:
+            log.write_block(rows[:10])  # queued behind the failing record, or refused
+            log.write_block(rows[10:20])
+        except RuntimeError as e:
+            result.append(str(e))
+
+    t = threading.Thread(target=hand_over)
+    t.start()
+    t.join(10)
+    assert not t.is_alive() and "disk full" in result[0]
+    with pytest.raises(RuntimeError, match="disk full"):
+        log.close()
+
+
+def test_at_most_one_block_is_in_flight(tmp_path, monkeypatch):
+    """A slow disk holds the caller up: after each hand-over at most the block just handed
+    over is not on disk (a killed run loses it and the caller's unhanded rows, no more)."""
+    import time
+
+    from twin.log import writer as W
+
+    real = W._ChunkBuilder.write
+
+    def slow(self, *args):
+        time.sleep(0.01)
+        real(self, *args)
+
+    monkeypatch.setattr(W._ChunkBuilder, "write", slow)
+    rows = golden_rows("idle")[:500]
+    with RunLogger(tmp_path / "a.mcap") as log:
+        behind = []
+        for s in range(0, 500, 50):
+            log.write_block(rows[s:s + 50])
+            behind.append(log.rows - log.writer_stats()["rows_on_disk"])
+    assert max(behind) == 50 and behind[0] == 50  # the writer is slower than the caller
+    assert read_run(tmp_path / "a.mcap").rows().shape == (500, L.width)
+
+
 # ---------------------------------------------------------------------- interrupted runs
 
 
@@ -906,7 +1021,7 @@ def test_a_format_1_log_is_refused_in_one_line(tmp_path):
         read_run(path)
     msg = str(info.value)
     assert "\n" not in msg and str(path) in msg
-    assert "log format 1" in msg and f"log format {LOG_FORMAT} only" in msg
+    assert "log format 1" in msg and "log format 2 or 3 only" in msg
     _format1_file(path, with_scenario=False)
     with pytest.raises(LogFormatError, match="log format 1"):
         read_run(path)

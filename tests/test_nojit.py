@@ -83,14 +83,15 @@ sys.path.insert(0, "tests")
 from test_log import L, odd_rows, quantized_rows
 from twin.log import codec
 rows = np.concatenate([odd_rows(100, 1), quantized_rows(100, 2)])
-enc = codec.BlockEncoder(L, search_every=1)
+rows[170, L.column("/slave/wrench", "force")] = 0.1  # FIXED planned on 100-149, then not exact
+enc = codec.BlockEncoder(L, search_every=2)
 np.save(sys.argv[1], np.concatenate([enc.encode(rows[s:s + 50]) for s in range(0, 200, 50)]))
 """
 
 
 def test_the_log_codec_without_jit_writes_the_same_bytes(tmp_path):
-    """The writer's kernels (twin.log._kernels: predictor costs, FIXED scales, residual
-    planes) as Python give the same blocks, byte for byte."""
+    """The writer's kernels (twin.log._kernels: predictor costs, FIXED scales and their
+    fallback, residual planes) as Python give the same blocks, byte for byte."""
     out = tmp_path / "blocks.npy"
     runs = []
     for env in (_env(), dict(os.environ, NUMBA_DISABLE_JIT="0")):

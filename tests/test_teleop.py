@@ -240,6 +240,32 @@ def test_controller_fault_is_a_missed_tick(tmp_path):
     assert loop.stats["watchdog_trips"] == 1 and not loop.watchdog.tripped  # re-armed
 
 
+def test_a_time_only_script_evaluated_ahead_gives_the_inputs_of_each_block():
+    """The same free-motion script with and without ``time_only``: blocks of every size
+    (7, 13, 50, 1, 49, then across the 1000-tick chunk, then one tick at a time) give the
+    same rows bit for bit (but the controller's wall-clock time)."""
+
+    class PerBlock:  # the script's batch, without the promise: evaluated block by block
+        def __init__(self, script):
+            self.batch = script.batch
+
+        def __call__(self, t):
+            return None
+
+    p = scenarios.parameters("free-motion", duration=1.5)
+    sizes = [7, 13, 50, 1, 49] + [50] * 20 + [1] * 30
+    out = []
+    for wrap in (False, True):
+        cfg, script, push = scenarios.get("free-motion").build(p)
+        assert script.time_only
+        loop = TeleopLoop(cfg, PerBlock(script) if wrap else script, push)
+        out.append(np.concatenate([loop.run(k).copy() for k in sizes]))
+        assert (loop._ahead is None) == wrap  # the wrapped one never evaluated ahead
+    keep = np.arange(TELEOP_LAYOUT.width) != TELEOP_LAYOUT.column("/loop/timing",
+                                                                  "controller_s")
+    assert np.array_equal(out[0][:, keep].view(np.uint64), out[1][:, keep].view(np.uint64))
+
+
 def test_a_run_that_raises_is_reported_as_error(tmp_path, monkeypatch):
     real_step = TeleopLoop.step
 

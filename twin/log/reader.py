@@ -29,7 +29,7 @@ from .fox import decode_log, published_rows
 from .mcapfile import scan
 from .schemas import (
     EVENTS_TOPIC,
-    LOG_FORMAT,
+    READ_FORMATS,
     TF_TOPIC,
     TICKS_ENCODING,
     TICKS_TOPIC,
@@ -322,7 +322,7 @@ class Run:
 
 def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
              salvage: bool = False) -> Run:
-    """Read a run log written by ``RunLogger`` (log format 2), finished, killed or cut.
+    """Read a run log written by ``RunLogger`` (log format 3, or 2), finished, killed or cut.
 
     Args:
         path: the ``.mcap`` file.
@@ -351,7 +351,7 @@ def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
         if name == "scenario":
             fmt = decode_metadata_value(values.get("log_format", '"?"'))
             found["format"] = str(fmt)
-            if str(fmt) != LOG_FORMAT:
+            if str(fmt) not in READ_FORMATS:
                 raise _FormatError(_format_message(run.path, fmt))
 
     try:
@@ -436,5 +436,5 @@ def _damaged(path: Path, what: str, blocks: int) -> str:
 
 def _format_message(path: Path, found) -> str:
     what = f"log format {found}" if found is not None else "no log format (not a twin run log)"
-    return (f"{path}: {what}; this version of twin reads log format {LOG_FORMAT} only "
-            f"(re-run the scenario to get a new log)")
+    return (f"{path}: {what}; this version of twin reads log format "
+            f"{' or '.join(READ_FORMATS)} only (re-run the scenario to get a new log)")

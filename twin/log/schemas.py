@@ -1,10 +1,11 @@
 """The constants of the log format (version, channel names, event levels) and the metadata
 encoding shared by the writer and the reader.
 
-Log format 2 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``),
-Foxglove-facing protobuf topics derived from them (``twin.log.fox``), events as
-``foxglove.Log`` on ``/events``.  Log format 1 (JSON messages per topic per tick) is no longer
-read: ``read_run`` names the format it found and fails.
+Log format 3 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``,
+codec version 2), Foxglove-facing protobuf topics derived from them (``twin.log.fox``),
+events as ``foxglove.Log`` on ``/events``.  Format 2 is the same with codec-1 blocks and is
+still read.  Log format 1 (JSON messages per topic per tick) is no longer read: ``read_run``
+names the format it found and fails.
 """
 
 from __future__ import annotations
@@ -16,12 +17,16 @@ from typing import Any
 #: A JSON value (what a metadata record's value is).
 Json = dict[str, "Json"] | list["Json"] | str | int | float | bool | None
 
-__all__ = ["LOG_FORMAT", "LEVELS", "FOXGLOVE_LOG_LEVELS", "TICKS_TOPIC", "TICKS_ENCODING",
-           "EVENTS_TOPIC", "TF_TOPIC", "LogFormatError", "LogValidationError",
+__all__ = ["LOG_FORMAT", "READ_FORMATS", "LEVELS", "FOXGLOVE_LOG_LEVELS", "TICKS_TOPIC",
+           "TICKS_ENCODING", "EVENTS_TOPIC", "TF_TOPIC", "LogFormatError", "LogValidationError",
            "encode_metadata", "encode_metadata_value", "decode_metadata_value"]
 
-#: Version of the layout of a run log (channels, block codec, metadata records).
-LOG_FORMAT = "2"
+#: Version of the layout of a run log (channels, block codec, metadata records).  Format 3
+#: is format 2 with tick blocks of codec version 2 (``twin.log.codec``: the FIXED
+#: predictor), which a reader of format 2 cannot decode.
+LOG_FORMAT = "3"
+#: The formats this version reads: 2 (codec 1 blocks) and 3.
+READ_FORMATS = ("2", "3")
 
 #: The channel of the tick blocks, and its MCAP message encoding (no schema: the layout is in
 #: the channel's metadata, the block format in docs/logging.md and ``twin.log.codec``).

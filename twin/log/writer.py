@@ -28,7 +28,6 @@ import os
 import platform
 import queue
 import signal
-import sys
 import threading
 import time
 import warnings
@@ -372,26 +371,32 @@ class RunLogger:
         n = len(rows)
         sh = self._shared
         self._critical = True
+        held = False  # in_flight taken for this block and not handed over
         try:
-            sh.in_flight.acquire()  # the previous block is on disk
-            try:
-                self._check_failure()
-                # the writer is done with the buffer: reuse it (no allocation, no page faults)
-                if self._buffer.shape[0] < n:
-                    self._buffer = np.empty((n, self._width))
-                block = self._buffer[:n]
-                if not self._take(rows, block, self._t_last, self._max_block):
-                    raise LogValidationError(self._time_problem(rows[:, 0]))
-            except BaseException:
-                sh.in_flight.release()  # nothing handed over
-                raise
+            while not held:  # until the previous block is on disk (or the writer is gone)
+                held = sh.in_flight.acquire(timeout=0.05)
+                if not held and not self._thread.is_alive():
+                    self._check_failure()
+                    raise RuntimeError(f"twin.log: the writer thread of {self.path} ended")
+            self._check_failure()
+            # the writer is done with the buffer: reuse it (no allocation, no page faults)
+            if self._buffer.shape[0] < n:
+                self._buffer = np.empty((n, self._width))
+            block = self._buffer[:n]
+            if not self._take(rows, block, self._t_last, self._max_block):
+                raise LogValidationError(self._time_problem(rows[:, 0]))
             sh.items.put(("block", block, ev))
+            held = False  # the writer releases it once the block is on disk
             self._t_last = float(block[n - 1, 0])
             self._rows += n
         finally:
+            if held:
+                sh.in_flight.release()  # nothing handed over
             self._critical = False
-        if self._pending_signal is not None:
-            self._raise_pending()
+            # a signal deferred meanwhile wins over an error of the block (run_end then says
+            # interrupted, not error)
+            if self._pending_signal is not None:
+                self._raise_pending()
 
     def _time_problem(self, t: np.ndarray) -> str:
         if not np.all(np.isfinite(t)):
@@ -583,32 +588,10 @@ def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: li
                              np.empty(2, dtype=np.int64))
 
 
-#: The writer thread's nice value (Linux: per thread).  At the loop's own priority the
-#: scheduler often wakes the writer on the loop's CPU, where it preempts the loop: on the
-#: 2-CPU reference VM 3 of 8 benchmark runs went 20 % slower that way, none of 5 at nice 19
-#: (benchmarks/loop.py, docs/logging.md).  At most one block is in flight, so a starved
-#: writer holds up the loop (write_block waits), which then frees the CPU for it.
-WRITER_NICE = 19
-
-
-def _lower_priority() -> None:
-    """Give the calling thread the nice value WRITER_NICE, where the OS has per-thread nice
-    values (Linux); elsewhere, or if refused, nothing."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        tid = threading.get_native_id()
-        os.setpriority(os.PRIO_PROCESS, tid, max(os.getpriority(os.PRIO_PROCESS, tid),
-                                                 WRITER_NICE))
-    except OSError:
-        pass
-
-
 def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                    chunk: _ChunkBuilder, events_id: int) -> None:
     """Take items off the queue in order and write them; on a failure keep only trying to
     finish the file (the caller sees the failure at its next call)."""
-    _lower_priority()
     events: list[tuple[int, bytes]] = []  # events outside blocks, written with the next chunk
     while True:
         item = sh.items.get()

@@ -2,7 +2,9 @@
 
 Each script is callable for one time, ``script(t) -> (T (4, 4), twist (6,))`` or None (the
 hand is off the stylus), and has ``batch(ts) -> (T (n, 4, 4), twist (n, 6), active (n,))``
-for a block of times, which the loop uses once per block.  The segment motions of free
+for a block of times, which the loop uses once per block (``time_only`` scripts: once per 20
+blocks; the attribute promises that ``batch`` is a function of each time alone, with no
+state, defined for every t >= 0).  The segment motions of free
 motion run as a compiled kernel (the loop evaluates them every 50 ms of simulated time);
 tests/test_parity.py checks them, through the loop, against the golden logs of the Python
 scripts they replaced.
@@ -184,7 +186,7 @@ class DownAndPress:
         return T, twist
 
     def batch(self, ts: ArrayLike) -> Block:
-        # the profile is piecewise; a block spans at most one switch, so floats are cheap
+        # the profile is piecewise: a Python loop over the times, cheap next to the block
         n = len(ts)
         T = np.broadcast_to(self.home, (n, 4, 4)).copy()
         twist = np.zeros((n, 6))

@@ -3,8 +3,9 @@
 :class:`TeleopLoop` builds the scene, the device models, the controllers and the operator,
 and runs them in blocks of ticks compiled as one kernel (:func:`twin.teleop.kernel.run_block`:
 ``mj_step1`` -> sense -> control -> guard -> actuate -> record -> ``mj_step2`` per tick).
-Python runs once per block: it evaluates the operator's script and the pushes for the
-block's times, draws the F/T noise, and turns the kernel's event codes into text.  With a
+Python runs once per block: it evaluates the operator's script (a ``time_only`` script 20
+blocks at a time) and the pushes for the block's times, draws the F/T noise, and turns the
+kernel's event codes into text.  With a
 controller of the user's own for a side (``controllers=``; twin.controllers.interface),
 the loop runs tick by tick instead: the tick's two compiled halves (``kernel.tick_open``,
 ``kernel.tick_close``) with that controller called from Python between them.
@@ -294,7 +295,7 @@ class TeleopLoop:
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
-        self._ahead: tuple | None = None  # (ts, T, twist, active) of a time-only script
+        self._ahead: tuple | None = None  # (ts, T, twist, active, script): time-only
         self._ahead_i = 0
         net = cfg.network
         if net.architecture != "direct" and not cfg.master.feedback:
@@ -419,7 +420,7 @@ class TeleopLoop:
         so a block's slice holds exactly what a call for the block would give."""
         t_now = self._ls[K.LS_TIME]
         a = self._ahead
-        if a is not None:
+        if a is not None and a[4] is self.script:
             i = self._ahead_i
             if not (i < len(a[0]) and a[0][i] == t_now):
                 i = int(np.searchsorted(a[0], t_now))
@@ -429,14 +430,16 @@ class TeleopLoop:
         steps = np.full(AHEAD_BLOCKS * BLOCK_TICKS, self.model.opt.timestep)
         steps[0] = t_now
         ts = np.cumsum(steps)  # t_k+1 = t_k + dt, as mj_step2 adds (and _block_times)
-        self._ahead = (ts, *self._script_inputs(ts))
+        self._ahead = (ts, *self._script_inputs(ts), self.script)
         self._ahead_i = n
         return self._ahead[1][:n], self._ahead[2][:n], self._ahead[3][:n]
 
     def _block_inputs(self, n: int) -> tuple[tuple, np.ndarray]:
         """The operator's (``op``) and the push's inputs of the next ``n`` ticks, and the
         F/T noise they need."""
-        ahead = self.operator is not None and getattr(self.script, "time_only", False) is True
+        # ahead only where the chunk's times are the kernel's (it adds LP_DT to LS_TIME)
+        ahead = (self.operator is not None and getattr(self.script, "time_only", False) is True
+                 and self._lp[K.LP_DT] == self.model.opt.timestep)
         ts = None if ahead and self.push is None else self._block_times(n)
         if self.operator is not None:
             T, tw, act = self._ahead_inputs(n) if ahead else self._script_inputs(ts)
