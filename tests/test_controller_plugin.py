@@ -223,3 +223,20 @@ def test_a_numba_compiled_function_is_a_controller():
 
     rows, loop = _run("free-motion", 0.05, {"slave": constant})
     assert np.all(rows[:, EFFORT_S:EFFORT_S + 6] == 0.5)
+
+
+@pytest.mark.parametrize("deadline, trips", [(1e-9, 1), (1.0, 0)])
+def test_your_controller_counts_in_the_tick_deadline(deadline, trips):
+    """A Python controller runs between the tick's halves, on the clock the kernels read
+    (the loop's tick clock): within a 1 ns budget no tick is in time, within 1 s every one."""
+    import dataclasses
+
+    cfg, script, push = scenarios.get("idle").build(
+        scenarios.parameters("idle", ["release_at=1.0"], duration=0.1))
+    loop = TeleopLoop(dataclasses.replace(cfg, deadline=deadline), script, push,
+                      controllers={"master": _FailsAfter(7, 1.0, "raise")})
+    loop.run(50)
+    loop.run(50)
+    assert loop.stats["watchdog_trips"] == trips
+    ct = loop.stats["controller_time"]
+    assert np.all((ct > 0) & (ct < 1.0))

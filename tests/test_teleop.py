@@ -266,6 +266,42 @@ def test_a_time_only_script_evaluated_ahead_gives_the_inputs_of_each_block():
     assert np.array_equal(out[0][:, keep].view(np.uint64), out[1][:, keep].view(np.uint64))
 
 
+@pytest.mark.parametrize("clock", ["tsc", "clock_gettime"])
+def test_a_deadline_shorter_than_any_tick_is_missed_on_either_clock(clock):
+    """The controllers' time is taken on the tick clock (the TSC where it is invariant, else
+    clock_gettime): a 1 ns budget is missed by every tick's real work, so the watchdog trips
+    at the first tick and stays tripped; a 1 s budget is met by every tick."""
+    import twin.teleop.kernel as K
+
+    for deadline, trips in ((1e-9, 1), (1.0, 0)):
+        loop = TeleopLoop(LoopConfig(duration=0.05, deadline=deadline),
+                          _hold_script(DEV.home_pose))
+        if clock == "clock_gettime":
+            loop._lp[K.LP_CLOCK_S] = 0.0
+        elif loop._lp[K.LP_CLOCK_S] == 0.0:
+            pytest.skip("no invariant TSC here (the loop reads clock_gettime)")
+        loop.run(50)
+        assert loop.stats["watchdog_trips"] == trips
+        assert loop.watchdog.tripped == bool(trips)
+        ct = loop.stats["controller_time"]
+        assert np.all((ct > 0) & (ct < 1.0))  # seconds, measured
+
+
+def test_the_tsc_counts_seconds_as_the_os_clock_does():
+    import time
+
+    from twin.sim._mjc import cycle_seconds, read_cycles
+
+    s = cycle_seconds()
+    if s == 0.0:
+        pytest.skip("no invariant TSC here (the loop reads clock_gettime)")
+    assert 1e-10 < s < 1e-8  # a 0.1-10 GHz counter
+    c0, p0 = read_cycles(), time.perf_counter()
+    time.sleep(0.05)
+    c1, p1 = read_cycles(), time.perf_counter()
+    assert (c1 - c0) * s == pytest.approx(p1 - p0, rel=1e-3)
+
+
 def test_a_run_that_raises_is_reported_as_error(tmp_path, monkeypatch):
     real_step = TeleopLoop.step
 

@@ -17,8 +17,11 @@ passing every integer as 64 bits is exact for the values used (ids, flags).
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import os
+import platform
+import time
 
 import mujoco
 
@@ -26,10 +29,11 @@ import mujoco
 import twin._jit  # noqa: F401  (sets numba's cache directory before numba is imported)
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.core.extending import intrinsic
 # isort: on
 
-__all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path"]
+__all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path", "cycles", "cycle_seconds"]
 
 #: ``clock_gettime`` clock id (Linux <time.h>).
 CLOCK_MONOTONIC = 1
@@ -89,6 +93,72 @@ def ccall_i64(typingctx, fnaddr, args):
     return types.int64(fnaddr, args), _call_codegen(argtys, True)
 
 
+@intrinsic
+def cycles(typingctx):
+    """The CPU's time-stamp counter (int64; ``llvm.readcyclecounter``, ``rdtsc`` on x86-64):
+    a few nanoseconds a read, where ``clock_gettime`` costs the tick about 0.5 us a read
+    (its vDSO code and data are cold after the physics: two reads a tick were 3 % of the
+    loop's rate, benchmarks/loop.py).  Use only where :func:`cycle_seconds` is not 0."""
+    def codegen(context, builder, signature, llargs):
+        fnty = ir.FunctionType(ir.IntType(64), [])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
+        return builder.call(fn, [])
+
+    return types.int64(), codegen
+
+
+def _invariant_tsc() -> bool:
+    """An x86-64 Linux whose kernel keeps time by the TSC (so it found the TSC constant-rate
+    and stable across cores and sleeps) and whose CPU says so (constant_tsc, nonstop_tsc)."""
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        return False
+    try:
+        with open("/sys/devices/system/clocksource/clocksource0/current_clocksource") as f:
+            if f.read().strip() != "tsc":
+                return False
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return {"constant_tsc", "nonstop_tsc"} <= flags
+    except OSError:
+        return False
+    return False
+
+
+@functools.cache
+def cycle_seconds() -> float:
+    """Seconds per count of :func:`cycles`, calibrated against ``perf_counter_ns`` over
+    20 ms (once a process; its error, the reads' gap of about 0.1 us, is 1e-5 relative);
+    0.0 where the counter is not an invariant TSC (the kernels then read clock_gettime).
+    With numba's JIT off :func:`cycles` is ``perf_counter_ns``: 1e-9."""
+    if not twin._jit.JIT_ENABLED:
+        return 1e-9
+    if not _invariant_tsc():
+        return 0.0
+    read = read_cycles
+
+    def sample() -> tuple[int, int]:
+        p0 = time.perf_counter_ns()
+        c = read()
+        p1 = time.perf_counter_ns()
+        return c, (p0 + p1) // 2
+
+    read()  # compiled (or loaded) before the timing
+    c0, p0 = sample()
+    time.sleep(0.02)
+    c1, p1 = sample()
+    if c1 <= c0:
+        return 0.0
+    return (p1 - p0) * 1e-9 / (c1 - c0)
+
+
+@twin._jit.njit
+def read_cycles():
+    """:func:`cycles` from Python (a compiled call)."""
+    return cycles()
+
+
 if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through ctypes
 
     def ccall(fnaddr, args):  # noqa: F811
@@ -102,6 +172,10 @@ if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through cty
         types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
         fn = ctypes.CFUNCTYPE(ctypes.c_int64, *types_)(int(fnaddr))
         return fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
+
+    def cycles():  # noqa: F811
+        """Plain-Python ``cycles``: ``perf_counter_ns`` (:func:`cycle_seconds` says 1e-9)."""
+        return time.perf_counter_ns()
 
 
 def library_path() -> str:

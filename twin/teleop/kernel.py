@@ -59,7 +59,7 @@ from twin.network.sides import (
     slave_port,
     slave_sense,
 )
-from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall, ccall_i64
+from twin.sim._mjc import F_CLOCK, F_MAT2QUAT, F_STEP1, F_STEP2, ccall, ccall_i64, cycles
 from twin.sim.gravity import master_gravity, slave_gravity
 from twin.sim.operator import operator_apply
 
@@ -89,7 +89,10 @@ LS_SIZE = 53
  LP_SCALE, LP_SPEED_EVENT, LP_TARE_SAMPLES, LP_REARM, LP_HAS_OPERATOR, LP_HAS_PUSH) = range(12)
 LP_JUMP_COUNTS = 12  # 7: a count change per tick above this is implausible (an encoder glitch)
 LP_DRIVE_MIN = 19  # the drive current check applies to commands above this (A)
-LP_SIZE = 20
+#: seconds per count of the tick clock: the TSC's (twin.sim._mjc.cycle_seconds), or 0 for
+#: clock_gettime's seconds (no invariant TSC)
+LP_CLOCK_S = 20
+LP_SIZE = 21
 
 # -- event codes (column 1 of the event buffer; columns: t, code, a, b) -------------------------
 EV_FT_SATURATED = 1
@@ -226,6 +229,29 @@ def _event(ev, ls, t, code, a, b):
 def _clock(fn, ts):
     ccall(fn[F_CLOCK], (1, ts.ctypes.data))
     return float(ts[0]) + float(ts[1]) * 1e-9
+
+
+@njit
+def _tick_clock(fn, lp, ts):
+    """The tick clock's reading: TSC counts (exact in a float64 below 2**53, 43 days at
+    2.4 GHz) where ``lp[LP_CLOCK_S]`` gives their length, else clock_gettime's seconds."""
+    if lp[LP_CLOCK_S] > 0.0:
+        return float(cycles())
+    return _clock(fn, ts)
+
+
+@njit
+def _since(fn, lp, ts, t0):
+    """Seconds since the tick clock read ``t0``."""
+    if lp[LP_CLOCK_S] > 0.0:
+        return (float(cycles()) - t0) * lp[LP_CLOCK_S]
+    return _clock(fn, ts) - t0
+
+
+@njit
+def clock_since(fn, lp, t0):
+    """:func:`_since` from Python (the user controllers' deadline, ``TeleopLoop``)."""
+    return _since(fn, lp, np.zeros(2, dtype=np.int64), t0)
 
 
 @njit
@@ -494,7 +520,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         tk[TK_TAU_S + i] = tau_s[i]
     # the clock only with a deadline to meet: in the loop a read costs ~0.2 us (its code is
     # cold there), against 0.04 us alone
-    in_time = lp[LP_DEADLINE] <= 0.0 or _clock(fn, sc[20]) - t0 <= lp[LP_DEADLINE]
+    in_time = lp[LP_DEADLINE] <= 0.0 or _since(fn, lp, sc[20], t0) <= lp[LP_DEADLINE]
     tk[TK_PRODUCED] = 1.0 if (in_time and not raised
                               and _fault(flt, FAULT_MISSED_TICK, t) < 0) else 0.0
 
@@ -661,7 +687,7 @@ def actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, e
         ls[LS_DETECTED] = FAULT_DRIVE_FAIL
         _note_detected(t, flt, FAULT_DRIVE_FAIL, int(ls[LS_DRIVE_BAD]) - 1)
         tk[TK_OK] = 0.0
-    tk[TK_CTRL_S] = _clock(fn, sc[20]) - t0
+    tk[TK_CTRL_S] = _since(fn, lp, sc[20], t0)
     if ok:
         motor_torque(kt, cur, tau_m)
         if tk[TK_HELD] == 0.0:
@@ -832,7 +858,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     for k in range(n):
         ccall(fn[F_STEP1], (m_addr, d_addr))
         tick = int(ls[LS_TICK])
-        t0 = _clock(fn, sc[20])  # the controller's time: sense + control + guard + drives
+        t0 = _tick_clock(fn, lp, sc[20])  # the controller's time: sense .. drives
         sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
         control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, tick % every == 0,
                 wd, flt, net)
@@ -855,7 +881,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
 XIO_T = 0  # 16: the master's pose estimate (4x4, row-major), logged by record
 XIO_T_CMD = 16  # 16: the slave's pose command in its base frame {0}
 XIO_WRENCH = 32  # 6: the F/T reading as it arrives at the master (wrench_at_master), or 0
-XIO_T0 = 38  # the wall clock at the tick's start (s): the controller time includes Python
+XIO_T0 = 38  # the tick clock at the tick's start: the controller time includes Python
 XIO_SIZE = 39
 
 
@@ -878,7 +904,7 @@ def _open(sc, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, wd, nois
     ccall(fn[F_STEP1], (m_addr, d_addr))
     t = ls[LS_TIME]
     tick = int(ls[LS_TICK])
-    t0 = _clock(fn, sc[20])
+    t0 = _tick_clock(fn, lp, sc[20])
     sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
     control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
             tick % int(lp[LP_COMMAND_EVERY]) == 0, wd, flt, net)
@@ -1002,7 +1028,7 @@ def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub, ts):
         tk[TK_PRODUCED] = 0.0
         tk[TK_RAISED] = 1.0
     elif lp[LP_DEADLINE] > 0.0 and tk[TK_PRODUCED] != 0.0:
-        if _clock(fn, ts) - xio[XIO_T0] > lp[LP_DEADLINE]:  # ts: the block's clock scratch
+        if _since(fn, lp, ts, xio[XIO_T0]) > lp[LP_DEADLINE]:  # ts: the block's scratch
             tk[TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
 
 

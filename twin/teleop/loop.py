@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -56,7 +55,7 @@ from twin.log.ticks import TELEOP_LAYOUT
 from twin.network import NetworkConfig
 from twin.network.config import stylus_axis_0
 from twin.scenarios.faults import FAULT_KINDS as _TAKES_CHANNEL
-from twin.sim._mjc import MJ
+from twin.sim._mjc import MJ, cycle_seconds
 from twin.sim.gravity import MasterGravity, SlaveGravity
 from twin.sim.operator import Grip, Operator, Script, operator_scratch
 from twin.sim.scene import Scene, TableSpec
@@ -292,6 +291,7 @@ class TeleopLoop:
         lp[K.LP_JUMP_COUNTS:K.LP_JUMP_COUNTS + 7] = (MAX_JOINT_RATE * cfg.control_dt
                                                       / np.asarray(self.encoders.step))
         lp[K.LP_DRIVE_MIN] = DRIVE_CHECK_MIN_A
+        lp[K.LP_CLOCK_S] = cycle_seconds()  # the controller's time on the TSC, if invariant
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
@@ -693,7 +693,7 @@ class TeleopLoop:
             tk[K.TK_PRODUCED] = 0.0
             tk[K.TK_RAISED] = 1.0
         elif self._lp[K.LP_DEADLINE] > 0.0 and tk[K.TK_PRODUCED] != 0.0 and \
-                _monotonic() - self._xio[K.XIO_T0] > self._lp[K.LP_DEADLINE]:
+                K.clock_since(self._fn, self._lp, self._xio[K.XIO_T0]) > self._lp[K.LP_DEADLINE]:
             tk[K.TK_PRODUCED] = 0.0  # your controller made the tick miss its deadline
 
     def _close(self) -> None:
@@ -776,11 +776,6 @@ class TeleopLoop:
 _TIMING = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
 #: A user controller's tick that gave no command (``TeleopLoop.end_tick``).
 _FAILED = object()
-
-
-def _monotonic() -> float:
-    """The kernel's wall clock (``twin.sim._mjc``'s clock_gettime: CLOCK_MONOTONIC), s."""
-    return time.clock_gettime(time.CLOCK_MONOTONIC)
 
 
 #: The text that starts the event of the first /slave/wrench sample read under a finished
