@@ -4,7 +4,8 @@ Runs the free-motion loop's tick as ``twin.teleop.kernel.run_block`` does, with 
 clock read between the steps (``mj_step1``, sense, control, guard, actuate, record,
 ``mj_step2``), and the rest of ``TeleopLoop.run`` (Python once per block: the script, the
 noise, the events, the kernel call) as the remainder; beside them, the bare ``mj_step`` of
-the same scene from Python.  The clock reads cost ~40 ns each (8 per tick).
+the same scene from Python.  The clock is the loop's tick clock (the TSC where it is
+invariant: a few ns a read, 8 a tick; else clock_gettime, ~40 ns alone, more in the loop).
 
     python benchmarks/loop_profile.py [--blocks N]
 """
@@ -30,7 +31,8 @@ STEPS = ("mj_step1", "sense", "control", "guard", "actuate", "record", "mj_step2
 @njit(cache=False)
 def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
                  noise, rows, ev, flt, net, acc):
-    """run_block's sequence with the clock between the steps (acc: seconds per step)."""
+    """run_block's sequence with the tick clock (the TSC where invariant: a few ns a read)
+    between the steps (acc: seconds per step)."""
     sc = K.scratch()
     tk = np.zeros(K.TK_SIZE)
     ls[K.LS_EVENTS] = 0.0
@@ -38,31 +40,32 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
     every = int(lp[K.LP_COMMAND_EVERY])
     ts = sc[20]
     for k in range(n):
-        c0 = K._clock(fn, ts)
+        c0 = K._tick_clock(fn, lp, ts)
         ccall(fn[F_STEP1], (m_addr, d_addr))
-        c1 = K._clock(fn, ts)
+        c1 = K._tick_clock(fn, lp, ts)
         tick = int(ls[K.LS_TICK])
         K.sense(t, lp, ls, mjb, idx, dev, tk, sc, noise, ev, flt)
-        c2 = K._clock(fn, ts)
+        c2 = K._tick_clock(fn, lp, ts)
         K.control(t, c1, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev,
                   tick % every == 0, wd, flt, net)
-        c3 = K._clock(fn, ts)
+        c3 = K._tick_clock(fn, lp, ts)
         K.guard(t, lp, ls, wd, tk, ev, flt)
-        c4 = K._clock(fn, ts)
+        c4 = K._tick_clock(fn, lp, ts)
         K.actuate(k, t, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, op, push, tk, sc, ev, c1,
                   flt)
-        c5 = K._clock(fn, ts)
+        c5 = K._tick_clock(fn, lp, ts)
         K.record(fn, lp, ls, mjb, idx, ctl, tk, sc, rows[k], net)
-        c6 = K._clock(fn, ts)
+        c6 = K._tick_clock(fn, lp, ts)
         ccall(fn[F_STEP2], (m_addr, d_addr))
-        c7 = K._clock(fn, ts)
+        c7 = K._tick_clock(fn, lp, ts)
         t = t + lp[K.LP_DT]
         K._mujoco_warnings(t, ls, mjb[10], ev)
         ls[K.LS_TICK] = tick + 1
         ls[K.LS_TIME] = t
+        unit = lp[K.LP_CLOCK_S] if lp[K.LP_CLOCK_S] > 0.0 else 1.0  # TSC counts, or s
         for i, (a, b) in enumerate(((c0, c1), (c1, c2), (c2, c3), (c3, c4), (c4, c5), (c5, c6),
                                     (c6, c7))):
-            acc[i] += b - a
+            acc[i] += (b - a) * unit
     return n
 
 

@@ -155,7 +155,8 @@ def test_predictors_take_what_the_rows_offer():
 
 def quantized_rows(n: int, seed: int = 0) -> np.ndarray:
     """odd_rows with the F/T reading quantized as the sensor's is (k * 2**-9 N, k * 2**-13
-    N m, crossing zero) and the controller time as a clock difference (k * 2**-37 s)."""
+    N m, crossing zero) and the controller time as a clock difference (k * 2**-37 s, the ulp
+    of CLOCK_MONOTONIC at 9-18 h of uptime)."""
     rng = np.random.default_rng(seed)
     rows = odd_rows(n, seed)
     f = L.column("/slave/wrench", "force")

@@ -45,7 +45,7 @@ uint64), arithmetic modulo 2**64, ``zz`` the zigzag map of a signed difference
 - FIXED (7, codec version 2): the values are ``k * 2**-s`` with integers ``|k| < 2**53``
   (the scale ``s`` in the reference field; the smallest that holds for the block and the
   row before it); the residual is ``zz(k[k] - k[k-1])`` of those integers.  Quantized
-  readings are such: the F/T sensor's 2**-9 N, a wall-clock difference's 2**-37 s.  Their
+  readings are such: the F/T sensor's 2**-9 N, the controller time's 2**-32 s.  Their
   bit patterns jump with every change of exponent, the integers do not.
 
 The reference of COPY and COPYNEG is an earlier column; that of INTEGRAL is a column whose

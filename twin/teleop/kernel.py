@@ -240,11 +240,17 @@ def _tick_clock(fn, lp, ts):
     return _clock(fn, ts)
 
 
+#: The TSC's durations are whole multiples of this (s): finer than its count (0.41 ns at
+#: 2.4 GHz), and a binary fraction, which the log codes as an integer (FIXED, twin.log.codec)
+_CLOCK_QUANTUM = 2.0 ** -32
+
+
 @njit
 def _since(fn, lp, ts, t0):
-    """Seconds since the tick clock read ``t0``."""
+    """Seconds since the tick clock read ``t0`` (on the TSC: to 2**-32 s)."""
     if lp[LP_CLOCK_S] > 0.0:
-        return (float(cycles()) - t0) * lp[LP_CLOCK_S]
+        d = (float(cycles()) - t0) * lp[LP_CLOCK_S]
+        return round(d / _CLOCK_QUANTUM) * _CLOCK_QUANTUM
     return _clock(fn, ts) - t0
 
 
