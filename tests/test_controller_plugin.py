@@ -225,18 +225,29 @@ def test_a_numba_compiled_function_is_a_controller():
     assert np.all(rows[:, EFFORT_S:EFFORT_S + 6] == 0.5)
 
 
-@pytest.mark.parametrize("deadline, trips", [(1e-9, 1), (1.0, 0)])
-def test_your_controller_counts_in_the_tick_deadline(deadline, trips):
-    """A Python controller runs between the tick's halves, on the clock the kernels read
-    (the loop's tick clock): within a 1 ns budget no tick is in time, within 1 s every one."""
+def test_your_controller_counts_in_the_tick_deadline():
+    """A Python controller runs between the tick's halves, and its time counts against the
+    tick's deadline on the clock the kernels read: a controller that takes 100 ms on the
+    ticks of t = 20-24 ms misses a 50 ms deadline there, and only there (the Python side's
+    check: the kernel's own ran before the controller did)."""
     import dataclasses
+    import time
+
+    class SlowAt20ms:
+        def __call__(self, t, *obs):
+            if 0.0195 < t < 0.0245:
+                time.sleep(0.1)
+            return np.zeros(7)
 
     cfg, script, push = scenarios.get("idle").build(
         scenarios.parameters("idle", ["release_at=1.0"], duration=0.1))
-    loop = TeleopLoop(dataclasses.replace(cfg, deadline=deadline), script, push,
-                      controllers={"master": _FailsAfter(7, 1.0, "raise")})
+    loop = TeleopLoop(dataclasses.replace(cfg, deadline=0.05), script, push,
+                      controllers={"master": SlowAt20ms()})
     loop.run(50)
-    loop.run(50)
-    assert loop.stats["watchdog_trips"] == trips
+    missed = [e for e in loop.events if "deadline-miss" in e[2]]
+    assert loop.stats["watchdog_trips"] == 1
+    assert missed and missed[0][0] == pytest.approx(0.02, abs=1e-9)
     ct = loop.stats["controller_time"]
-    assert np.all((ct > 0) & (ct < 1.0))
+    slow = np.zeros(50, dtype=bool)
+    slow[20:25] = True
+    assert np.all(ct[slow] > 0.1) and np.all(ct[~slow][1:] < 0.05)  # tick 0 may load kernels

@@ -205,6 +205,8 @@ def test_a_fixed_column_that_stops_being_exact_falls_back_in_that_block():
 
 
 def test_a_log_of_format_2_is_still_read(tmp_path, monkeypatch):
+    """The format gate lets a file that says format 2 through (its codec-1 blocks: the
+    decoder's test, test_blocks_of_codec_version_1_are_still_read)."""
     import twin.log.writer as writer
 
     monkeypatch.setattr(writer, "LOG_FORMAT", "2")
@@ -715,24 +717,26 @@ def test_a_block_behind_a_failed_item_is_released(tmp_path, monkeypatch):
 def test_at_most_one_block_is_in_flight(tmp_path, monkeypatch):
     """A slow disk holds the caller up: after each hand-over at most the block just handed
     over is not on disk (a killed run loses it and the caller's unhanded rows, no more)."""
-    import time
+    import threading
 
     from twin.log import writer as W
 
     real = W._ChunkBuilder.write
+    go = threading.Semaphore(0)  # the test lets each block reach the disk
 
-    def slow(self, *args):
-        time.sleep(0.01)
+    def held(self, *args):
+        go.acquire()
         real(self, *args)
 
-    monkeypatch.setattr(W._ChunkBuilder, "write", slow)
+    monkeypatch.setattr(W._ChunkBuilder, "write", held)
     rows = golden_rows("idle")[:500]
     with RunLogger(tmp_path / "a.mcap") as log:
         behind = []
         for s in range(0, 500, 50):
-            log.write_block(rows[s:s + 50])
+            log.write_block(rows[s:s + 50])  # waits while the previous block is held
             behind.append(log.rows - log.writer_stats()["rows_on_disk"])
-    assert max(behind) == 50 and behind[0] == 50  # the writer is slower than the caller
+            go.release()
+    assert behind == [50] * 10  # exactly the block just handed over, each time
     assert read_run(tmp_path / "a.mcap").rows().shape == (500, L.width)
 
 

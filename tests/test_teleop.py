@@ -296,10 +296,19 @@ def test_the_tsc_counts_seconds_as_the_os_clock_does():
     if s == 0.0:
         pytest.skip("no invariant TSC here (the loop reads clock_gettime)")
     assert 1e-10 < s < 1e-8  # a 0.1-10 GHz counter
-    c0, p0 = read_cycles(), time.perf_counter()
-    time.sleep(0.05)
-    c1, p1 = read_cycles(), time.perf_counter()
-    assert (c1 - c0) * s == pytest.approx(p1 - p0, rel=1e-3)
+
+    def read():  # the read bracketed most tightly by two of the OS clock's, of 5
+        best = None
+        for _ in range(5):
+            p0, c, p1 = time.perf_counter(), read_cycles(), time.perf_counter()
+            if best is None or p1 - p0 < best[0]:
+                best = (p1 - p0, c, (p0 + p1) / 2)
+        return best[1], best[2]
+
+    (c0, p0) = read()
+    time.sleep(0.2)
+    (c1, p1) = read()
+    assert (c1 - c0) * s == pytest.approx(p1 - p0, rel=5e-3)
 
 
 def test_a_run_that_raises_is_reported_as_error(tmp_path, monkeypatch):

@@ -1,4 +1,4 @@
-"""``read_run``: a run log (format 2) back as numpy arrays, also when the run was killed.
+"""``read_run``: a run log (format 3, or 2) back as numpy arrays, also when the run was killed.
 
 The file is read front to back (``twin.log.mcapfile.scan``), never through its summary, so a
 file whose writer was killed reads the same way as a finished one: every complete chunk and

@@ -444,8 +444,8 @@ class RunLogger:
             sh.items.put(item)
         finally:
             self._critical = False
-        if self._pending_signal is not None:
-            self._raise_pending()
+            if self._pending_signal is not None:  # as in write_block: the signal wins
+                self._raise_pending()
 
     def _check_failure(self) -> None:
         f = self._shared.failure

@@ -96,9 +96,9 @@ def ccall_i64(typingctx, fnaddr, args):
 @intrinsic
 def cycles(typingctx):
     """The CPU's time-stamp counter (int64; ``llvm.readcyclecounter``, ``rdtsc`` on x86-64):
-    a few nanoseconds a read, where ``clock_gettime`` costs the tick about 0.5 us a read
-    (its vDSO code and data are cold after the physics: two reads a tick were 3 % of the
-    loop's rate, benchmarks/loop.py).  Use only where :func:`cycle_seconds` is not 0."""
+    a few nanoseconds a read, an instruction inline, where ``clock_gettime`` is a call into
+    the vDSO, whose code and data are cold in the loop after the physics (docs/teleop.md,
+    Speed).  Use only where :func:`cycle_seconds` is not 0."""
     def codegen(context, builder, signature, llargs):
         fnty = ir.FunctionType(ir.IntType(64), [])
         fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
@@ -126,29 +126,41 @@ def _invariant_tsc() -> bool:
     return False
 
 
-@functools.cache
 def cycle_seconds() -> float:
-    """Seconds per count of :func:`cycles`, calibrated against ``perf_counter_ns`` over
-    20 ms (once a process; its error, the reads' gap of about 0.1 us, is 1e-5 relative);
-    0.0 where the counter is not an invariant TSC (the kernels then read clock_gettime).
+    """Seconds per count of :func:`cycles` (calibrated once a process, :func:`_calibrated`),
+    or 0.0 where the counter is not an invariant TSC now (checked at each call: a kernel
+    that stops trusting its TSC switches clocksource), and the kernels read clock_gettime.
     With numba's JIT off :func:`cycles` is ``perf_counter_ns``: 1e-9."""
     if not twin._jit.JIT_ENABLED:
         return 1e-9
     if not _invariant_tsc():
         return 0.0
+    return _calibrated()
+
+
+@functools.cache
+def _calibrated() -> float:
+    """The TSC's count length against ``perf_counter_ns`` over 20 ms.  At each end the read
+    bracketed most tightly by two ``perf_counter_ns`` of 7 (the gaps are 0.2 us but a
+    preemption makes one tens of us): the error is about (gap / 20 ms), 1e-5, where one
+    read at each end was off by up to 4e-4 (40 calls, idle and under load)."""
     read = read_cycles
 
     def sample() -> tuple[int, int]:
-        p0 = time.perf_counter_ns()
-        c = read()
-        p1 = time.perf_counter_ns()
-        return c, (p0 + p1) // 2
+        best = None
+        for _ in range(7):
+            p0 = time.perf_counter_ns()
+            c = read()
+            p1 = time.perf_counter_ns()
+            if best is None or p1 - p0 < best[0]:
+                best = (p1 - p0, c, (p0 + p1) // 2)
+        return best[1], best[2]
 
     read()  # compiled (or loaded) before the timing
     c0, p0 = sample()
     time.sleep(0.02)
     c1, p1 = sample()
-    if c1 <= c0:
+    if c1 <= c0 or p1 <= p0:
         return 0.0
     return (p1 - p0) * 1e-9 / (c1 - c0)
 

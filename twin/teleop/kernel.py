@@ -250,7 +250,7 @@ def _since(fn, lp, ts, t0):
     """Seconds since the tick clock read ``t0`` (on the TSC: to 2**-32 s)."""
     if lp[LP_CLOCK_S] > 0.0:
         d = (float(cycles()) - t0) * lp[LP_CLOCK_S]
-        return round(d / _CLOCK_QUANTUM) * _CLOCK_QUANTUM
+        return np.rint(d / _CLOCK_QUANTUM) * _CLOCK_QUANTUM  # in float: NaN stays NaN
     return _clock(fn, ts) - t0
 
 
@@ -524,8 +524,8 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
     for i in range(6):
         tk[TK_WCMD + i] = wcmd[i]
         tk[TK_TAU_S + i] = tau_s[i]
-    # the clock only with a deadline to meet: in the loop a read costs ~0.2 us (its code is
-    # cold there), against 0.04 us alone
+    # the clock only with a deadline to meet (clock_gettime, where there is no invariant
+    # TSC, cost ~0.2 us a read in the loop, its code cold there, against 0.04 us alone)
     in_time = lp[LP_DEADLINE] <= 0.0 or _since(fn, lp, sc[20], t0) <= lp[LP_DEADLINE]
     tk[TK_PRODUCED] = 1.0 if (in_time and not raised
                               and _fault(flt, FAULT_MISSED_TICK, t) < 0) else 0.0

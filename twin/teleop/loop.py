@@ -292,6 +292,7 @@ class TeleopLoop:
                                                       / np.asarray(self.encoders.step))
         lp[K.LP_DRIVE_MIN] = DRIVE_CHECK_MIN_A
         lp[K.LP_CLOCK_S] = cycle_seconds()  # the controller's time on the TSC, if invariant
+        K.clock_since(self._fn, lp, 0.0)  # loaded now, not inside a tick's deadline
         self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
