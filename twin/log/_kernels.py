@@ -438,8 +438,8 @@ def take_block(rows, block, t_last, max_block):
     """Copy ``rows`` (n, w) into ``block`` if their times (column 0) are in order: the first
     >= ``t_last``, non-decreasing, the last at most ``max_block`` after the first (NaN
     fails); True if copied.  ``RunLogger.write_block``'s checks and copy in one call: the
-    same numpy steps from Python cost about 27 us a block right after a compiled block of
-    ticks (the interpreter's code and data cold), 5 us warm."""
+    same numpy steps from Python cost 16 us (checks) and 11 us (copy) a block right after a
+    compiled block of ticks, the interpreter's code and data cold (the checks 2.6 us warm)."""
     n = rows.shape[0]
     t0 = rows[0, 0]
     if not (t0 >= t_last and rows[n - 1, 0] - t0 <= max_block):

@@ -106,7 +106,7 @@ class _Shared:
 
     The hand-over is C-level (a ``SimpleQueue``, a plain lock): after a compiled block of
     ticks the interpreter's code and data are cold, and a ``Condition``'s Python took
-    13 us a block there (2 us warm)."""
+    13 us a block there (7 us after a sleep)."""
 
     def __init__(self):
         self.items: queue.SimpleQueue = queue.SimpleQueue()

@@ -113,9 +113,7 @@ def free_motion_script(p: dict[str, ParamValue], home: ArrayLike | None = None) 
 class HoldThenRelease:
     """The hand holds the stylus at ``T_hold`` until ``release_at``, then lets go."""
 
-    #: ``batch(ts)`` is a function of each time alone (no state, no input but t): the loop
-    #: evaluates it many blocks ahead (twin.teleop.loop.AHEAD_BLOCKS)
-    time_only = True
+    time_only = True  # batch(ts): a function of each time alone (module docstring)
 
     def __init__(self, T_hold: ArrayLike, release_at: float) -> None:
         self.T = np.asarray(T_hold, float)
@@ -156,9 +154,7 @@ class DownAndPress:
     """Move the stylus straight down by ``depth`` (m, along -j of {B}) with a smooth
     (cosine) profile over ``approach`` s, hold for ``hold`` s, then come back up."""
 
-    #: ``batch(ts)`` is a function of each time alone (no state, no input but t): the loop
-    #: evaluates it many blocks ahead (twin.teleop.loop.AHEAD_BLOCKS)
-    time_only = True
+    time_only = True  # batch(ts): a function of each time alone (module docstring)
 
     def __init__(self, home: ArrayLike, depth: float, approach: float, hold: float) -> None:
         self.home = np.asarray(home, float)

@@ -142,8 +142,9 @@ def cycle_seconds() -> float:
 def _calibrated() -> float:
     """The TSC's count length against ``perf_counter_ns`` over 20 ms.  At each end the read
     bracketed most tightly by two ``perf_counter_ns`` of 7 (the gaps are 0.2 us but a
-    preemption makes one tens of us): the error is about (gap / 20 ms), 1e-5, where one
-    read at each end was off by up to 4e-4 (40 calls, idle and under load)."""
+    preemption makes one tens of us): the error is about (gap / 20 ms), at most 2.9e-6 in
+    20 calls against the kernel's own 2445.406 MHz here, where one read at each end was off
+    by up to 4e-4 (40 calls, idle and under load)."""
     read = read_cycles
 
     def sample() -> tuple[int, int]:
