@@ -60,7 +60,11 @@ def segment_motion(home, segs, seg_time, two, ts, T, twist):
             R[:, :] = 0.0
             R[i, i] = 1.0
             R[j, j], R[j, m], R[m, j], R[m, m] = c, -s, s, c
-            T[r, :3, :3] = np.dot(R, H)
+            # R H written out: np.dot's BLAS call costs 0.2 us a time, more than the rest
+            # (the same bits: the goldens of tests/test_parity.py)
+            for a in range(3):
+                for b in range(3):
+                    T[r, a, b] = R[a, 0] * H[0, b] + R[a, 1] * H[1, b] + R[a, 2] * H[2, b]
         twist[r, axis] = v
 
 
