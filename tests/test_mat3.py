@@ -56,3 +56,25 @@ def test_matrix_vector_may_overwrite_its_vector(name):
         want = want_of(A, x.copy())
         fn(A, x, x)
         np.testing.assert_array_equal(x, want)  # a signed permutation: exact
+
+
+@pytest.mark.parametrize("fn", _variants("mat_view"))
+def test_mat_view_is_the_reshape_and_a_view(fn):
+    """``mat_view(a, start, r, c)`` holds what ``a[start:start + r * c].reshape((r, c))``
+    holds, for a row of a matrix (MuJoCo's ``site_xmat``) and for a strided vector, and
+    writes through it reach ``a``; a vector too short there is refused, not read past."""
+    rng = np.random.default_rng(3)
+    xmat = rng.standard_normal((4, 9))
+    v = fn(xmat[2], 0, 3, 3)
+    np.testing.assert_array_equal(v, xmat[2].reshape((3, 3)))
+    v[1, 2] = 7.0
+    assert xmat[2, 5] == 7.0
+    ns = rng.standard_normal(40)
+    np.testing.assert_array_equal(fn(ns, 21, 4, 4), ns[21:37].reshape((4, 4)))
+    every_other = ns[::2]
+    np.testing.assert_array_equal(fn(every_other, 2, 3, 3),
+                                  every_other[2:11].copy().reshape((3, 3)))
+    fn(every_other, 2, 3, 3)[0, 1] = -1.0
+    assert ns[6] == -1.0
+    with pytest.raises(IndexError, match="fewer than rows"):
+        fn(ns, 30, 4, 4)

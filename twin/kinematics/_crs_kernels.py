@@ -500,7 +500,7 @@ def crs_within_limits_batch(q, limits, ok):
 # One compiled call per public call: validation of the input and the kernel together.
 @njit
 def _all_finite(x):
-    for v in x.ravel():
+    for v in x.flat:  # (ravel: a reshape, a C helper call of ~30 ns)
         if not math.isfinite(v):
             return False
     return True
@@ -556,7 +556,7 @@ def _within_limits_checked(q, limits):
 def _select_checked(Q, q_prev, limits, weights, out):
     """crs_select after select()'s input checks: 1 if Q holds an infinity, 2 if q_prev is
     not finite (out untouched), else 0."""
-    for v in Q.ravel():
+    for v in Q.flat:
         if math.isinf(v):
             return 1
     if not _all_finite(q_prev):

@@ -15,12 +15,19 @@ it is written: the compiled tick runs from L2 once MuJoCo's step has been throug
 instruction cache, and a function's in-loop cost grows with its machine code (master_twist
 took 0.57 us in the loop against 0.12 us alone, 0.33 us with its two copies written out).
 
+:func:`mat_view` is ``a[start:start + rows * cols].reshape((rows, cols))`` without numba's
+reshape, which calls a C helper (``numba_attempt_nocopy_reshape``, 32 ns a call against 1 ns,
+measured in a loop here) at each of the tick's ten or so reshapes of MuJoCo's flat rotation
+rows and the network state's pose slots.
+
 ``out`` must not be a matrix input (nor a view of one); the matrix-vector products may
 write over their vector (``mat3_vec(A, x, x)``: they read it first).  Inputs may be any
 float64 arrays of the shapes (strided views included); frames are the callers' to state.
 """
 
 from __future__ import annotations
+
+from numpy.lib.stride_tricks import as_strided
 
 from twin._jit import njit
 
@@ -72,3 +79,14 @@ def pose_copy(dst, src):
     for i in range(4):
         for j in range(4):
             dst[i, j] = src[i, j]
+
+
+@njit
+def mat_view(a, start, rows, cols):
+    """The ``rows`` x ``cols`` C-order view of the vector ``a[start:start + rows * cols]``
+    (any stride), as ``reshape`` gives it: writes through it reach ``a``."""
+    s = a[start:start + rows * cols]
+    if s.size != rows * cols:
+        raise IndexError("mat_view: the vector holds fewer than rows * cols values there")
+    st = s.strides[0]
+    return as_strided(s, shape=(rows, cols), strides=(cols * st, st))

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from twin._jit import njit
-from twin.kinematics._mat3 import pose_copy
+from twin.kinematics._mat3 import mat_view, pose_copy
 
 from ._kernels import (
     ARCH_DIRECT,
@@ -99,7 +99,7 @@ from ._kernels import (
 
 @njit
 def _mat(ns, slot):
-    return ns[slot:slot + 16].reshape((4, 4))
+    return mat_view(ns, slot, 4, 4)
 
 
 @njit
@@ -257,7 +257,7 @@ def slave_port(net, tick, t, tripped, T_cmd):
                     Tsd[i, j] = pkt[PM_T + 4 * i + j]
         pose_copy(T_cmd, Tsd)
         return hold
-    T_goal = pkt[PM_T:PM_T + 16].reshape((4, 4))
+    T_goal = mat_view(pkt, PM_T, 4, 4)
     xd, c = net[7], net[8]
     row = net[6]
     if arch == ARCH_WAVE:

@@ -20,6 +20,7 @@ import numpy as np
 from twin._jit import njit
 from twin._types import ArrayLike, FloatArray
 from twin.kinematics import HapticMaster
+from twin.kinematics._mat3 import mat3_mul
 
 from .params import ParamValue
 
@@ -60,11 +61,9 @@ def segment_motion(home, segs, seg_time, two, ts, T, twist):
             R[:, :] = 0.0
             R[i, i] = 1.0
             R[j, j], R[j, m], R[m, j], R[m, m] = c, -s, s, c
-            # R H written out: np.dot's BLAS call costs 0.2 us a time, more than the rest
-            # (the same bits: the goldens of tests/test_parity.py)
-            for a in range(3):
-                for b in range(3):
-                    T[r, a, b] = R[a, 0] * H[0, b] + R[a, 1] * H[1, b] + R[a, 2] * H[2, b]
+            # written out (twin.kinematics._mat3): np.dot's BLAS call cost 0.2 us a time,
+            # more than the rest; the same bits (the goldens of tests/test_parity.py)
+            mat3_mul(R, H, T[r, :3, :3])
         twist[r, axis] = v
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from twin._jit import njit
 from twin._types import FloatArray, IntArray
-from twin.kinematics._mat3 import mat3_mul, mat3_mul_bt, mat3_vec, mat3t_vec
+from twin.kinematics._mat3 import mat3_mul, mat3_mul_bt, mat3_vec, mat3t_vec, mat_view
 
 from ._mjc import F_MAT2QUAT, F_OBJECT_VELOCITY, F_QUAT2VEL, MJ, ccall
 from .master import MasterSim
@@ -84,8 +84,8 @@ def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, x
     vel, quat, rv, RR, R_goal, v3 = sc
     p_goal, v_hand, w_hand, f, m = v3[0], v3[1], v3[2], v3[3], v3[4]
     ccall(fn[F_OBJECT_VELOCITY], (m_addr, d_addr, _MJOBJ_SITE, handle, vel.ctypes.data, 0))
-    Rb = site_xmat[sb].reshape((3, 3))  # {B} in the world
-    R = site_xmat[handle].reshape((3, 3))
+    Rb = mat_view(site_xmat[sb], 0, 3, 3)  # {B} in the world
+    R = mat_view(site_xmat[handle], 0, 3, 3)
     p = site_xpos[handle]
     mat3_vec(Rb, T_hand[:3, 3], p_goal)
     for i in range(3):
@@ -98,7 +98,7 @@ def operator_apply(fn, m_addr, d_addr, prm, ints, site_xpos, site_xmat, xipos, x
         f[i] = (prm[0] * (p_goal[i] - p[i]) + prm[1] * (v_hand[i] - vel[3 + i])
                 - prm[4] * prm[5 + i])
     # rotation vector of R_goal R^T (MuJoCo's C routines)
-    mat3_mul_bt(R_goal, R, RR.reshape((3, 3)))
+    mat3_mul_bt(R_goal, R, mat_view(RR, 0, 3, 3))
     ccall(fn[F_MAT2QUAT], (quat.ctypes.data, RR.ctypes.data))
     ccall(fn[F_QUAT2VEL], (rv.ctypes.data, quat.ctypes.data, 1.0))
     for i in range(3):

@@ -48,7 +48,7 @@ from twin.hardware._kernels import (
     rms_update,
 )
 from twin.kinematics._crs_kernels import crs_forward
-from twin.kinematics._mat3 import mat3_mul, mat3_mul_at, mat3_vec, mat3t_vec, pose_copy
+from twin.kinematics._mat3 import mat3_mul, mat3_mul_at, mat3_vec, mat3t_vec, mat_view, pose_copy
 from twin.log.ticks import TELEOP_LAYOUT as _L
 from twin.network._kernels import NS_AGE, NS_ARR, NS_DISS, NS_E, NS_FM, NS_FS, NS_XM, NS_XS
 from twin.network.sides import (
@@ -262,13 +262,15 @@ def clock_since(fn, lp, t0):
 
 @njit
 def _same_bits(a, b):
-    """Whether the float arrays ``a`` and ``b`` (same size) hold the same values bit for
-    bit as far as a kernel can tell: equal and of the same sign (0.0 and -0.0 differ to
-    atan2), no NaN (a NaN equals nothing)."""
-    for i in range(a.size):
-        x, y = a[i], b[i]
+    """Whether the float arrays ``a`` (any shape, read in C order) and ``b`` (a vector of as
+    many) hold the same values bit for bit as far as a kernel can tell: equal and of the
+    same sign (0.0 and -0.0 differ to atan2), no NaN (a NaN equals nothing)."""
+    i = 0
+    for x in a.flat:  # (not a.ravel(): a reshape, a C helper's call)
+        y = b[i]
         if not (x == y and math.copysign(1.0, x) == math.copysign(1.0, y)):
             return False
+        i += 1
     return True
 
 
@@ -299,8 +301,8 @@ def _pose_to_row(fn, row, col, R, p, scratch9, quat):
 @njit
 def _in_frame(site_xpos, site_xmat, base, site, R, p):
     """Pose of ``site`` in the frame of site ``base``: R = Rb^T Rs, p = Rb^T (ps - pb)."""
-    Rb = site_xmat[base].reshape((3, 3))
-    mat3_mul_at(Rb, site_xmat[site].reshape((3, 3)), R)
+    Rb = mat_view(site_xmat[base], 0, 3, 3)
+    mat3_mul_at(Rb, mat_view(site_xmat[site], 0, 3, 3), R)
     for i in range(3):
         p[i] = site_xpos[site, i] - site_xpos[base, i]
     mat3t_vec(Rb, p, p)
@@ -488,7 +490,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         # replaces: a call that left the set-point where the next one starts from (no speed
         # limit cut its step) gives the same again for the same pose command, so it is not
         # made again (key: the pose command and the set-point it left; NaN: none)
-        if _same_bits(T_cmd.ravel(), s_key[:16]) and _same_bits(sst[0:6], s_key[16:22]):
+        if _same_bits(T_cmd, s_key[:16]) and _same_bits(sst[0:6], s_key[16:22]):
             reachable = s_key[22] != 0.0
         else:
             reachable = slave_set_target(sgeom, slim, swt, sprm, sst, T_cmd, Q, qsel)
