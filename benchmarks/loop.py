@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 
 from twin import scenarios  # noqa: E402
 from twin.log import RunLogger  # noqa: E402
+from twin.sim._mjc import profiler_timers  # noqa: E402
 from twin.sim.scene import Scene  # noqa: E402
 from twin.teleop.loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
 from twin.teleop.run import IDEAL_LAYOUT  # noqa: E402
@@ -122,6 +123,23 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
                 close_ms=close_s * 1e3)
 
 
+def bare_with_timers(bare: BareScene, steps: int = 5000, rounds: int = 5) -> tuple[float, float]:
+    """The bare step (s) without and with MuJoCo's profiler timers (the mujoco package's
+    ``mjcb_time``, which the twin's scenes switch off: twin.sim._mjc.profiler_timers),
+    alternated, the median of ``rounds`` each."""
+    off, on = [], []
+    try:
+        for _ in range(rounds):
+            for timers, out in ((False, off), (True, on)):
+                profiler_timers(timers)
+                bare.steps, bare.wall = 0, 0.0
+                bare.step(steps)
+                out.append(bare.wall / bare.steps)
+    finally:
+        profiler_timers(False)
+    return float(np.median(off)), float(np.median(on))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
@@ -131,6 +149,7 @@ def main() -> None:
     no_log = loop_rate(args.duration, logging=False, bare=bare)
     with_log = loop_rate(args.duration, logging=True, bare=bare)
     frac, frac_nolog = with_log["fraction_of_bare"], no_log["fraction_of_bare"]
+    step_off, step_on = bare_with_timers(bare)
     # the logging share of a tick: the two runs' tick times, each relative to its own bare
     # step time (the machine's speed differs between the runs)
     tick_log = 1.0 / frac
@@ -138,7 +157,8 @@ def main() -> None:
     log_share = 1.0 - tick_nolog / tick_log
     res = dict(loop_logging=with_log, loop_no_logging=no_log,
                loop_fraction_of_bare_physics=frac, loop_fraction_no_logging=frac_nolog,
-               logging_share_of_tick=log_share)
+               logging_share_of_tick=log_share, bare_step_s=step_off,
+               bare_step_with_mujoco_timers_s=step_on)
     for name, r in (("with MCAP logging", with_log), ("without logging", no_log)):
         lo, hi = r["fraction_range"]
         print(f"free-motion loop {name}: {r['real_time_factor']:.1f}x real time, "
@@ -150,6 +170,9 @@ def main() -> None:
           f"{100 * log_share:.1f} % of a tick; outside the segments' times: the writer's last "
           f"block of a segment {with_log['flush_ms_per_segment']:.2f} ms (median), the close "
           f"{with_log['close_ms']:.1f} ms")
+    print(f"bare mj_step of the scene (the ratios' reference): {step_off * 1e6:.2f} us; with "
+          f"the mujoco package's profiler timers, which the twin switches off, "
+          f"{step_on * 1e6:.2f} us")
     goals = [(f"loop with logging >= 0.5 of bare mj_step (stretch 0.67): {frac:.3f}",
               frac >= 0.5),
              (f"controller median <= 30 us: {with_log['controller_us_median']:.1f}",

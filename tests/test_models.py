@@ -61,3 +61,27 @@ def test_scene_home_and_table():
 def test_bad_table_is_rejected(kw, match):
     with pytest.raises(ValueError, match=match):
         scene.compile_scene(scene.TableSpec(**kw))
+
+
+def test_the_scene_steps_without_mujocos_profiler_timers_and_the_same_physics():
+    """A twin scene switches MuJoCo's profiler timers off (the mujoco package's
+    ``mjcb_time``: 4 % of a step, read by nothing in the twin): ``d.timer``'s times stay
+    at zero; ``profiler_timers(True)`` brings back the package's callback; the physics is
+    the same bits either way."""
+    from twin.sim._mjc import profiler_timers
+
+    states = []
+    try:
+        for timers in (False, True):
+            s = scene.Scene.load(hand_mass=0.3)  # switches them off
+            profiler_timers(timers)
+            d = s.data
+            d.qfrc_applied[:] = 0.5 * np.arange(s.model.nv) / s.model.nv  # some motion
+            for _ in range(200):
+                mujoco.mj_step(s.model, d)
+            step_time = d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration
+            assert (step_time > 0.0) if timers else (step_time == 0.0)
+            states.append(np.concatenate([d.qpos, d.qvel, d.qacc, d.sensordata]))
+    finally:
+        profiler_timers(False)
+    assert np.array_equal(states[0], states[1]) and np.abs(states[0][:19]).max() > 0

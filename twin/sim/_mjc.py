@@ -33,7 +33,8 @@ from numba.core import cgutils
 from numba.core.extending import intrinsic
 # isort: on
 
-__all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path", "cycles", "cycle_seconds"]
+__all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path", "cycles", "cycle_seconds",
+           "profiler_timers"]
 
 #: ``clock_gettime`` clock id (Linux <time.h>).
 CLOCK_MONOTONIC = 1
@@ -219,6 +220,28 @@ class _Addresses:
 
 
 MJ = _Addresses()
+
+
+@functools.cache
+def _timer_slot() -> tuple[ctypes.c_void_p, int | None]:
+    """MuJoCo's global ``mjcb_time`` (a pointer in libmujoco) and the callback it held when
+    first looked at (the mujoco package's own, or None)."""
+    slot = ctypes.c_void_p.in_dll(ctypes.CDLL(library_path()), "mjcb_time")
+    return slot, slot.value
+
+
+def profiler_timers(on: bool) -> None:
+    """MuJoCo's profiler timers (``mjData.timer``) on or off, for the whole process.
+
+    The mujoco Python package installs a steady-clock ``mjcb_time``, which MuJoCo calls
+    at the start and end of every timed stage of a step: 0.73 us of a 17.1 us ``mj_step``
+    of the twin's scene here (16.3 us without; benchmarks/loop.py prints both).  The twin
+    reads no timer, so its scenes switch them off (:meth:`twin.sim.scene.Scene.load`); no
+    physics value changes, ``d.timer`` stays at zero.  ``profiler_timers(True)`` puts back
+    the callback found when this was first called (for MuJoCo's viewer's profiler, say);
+    a callback set since through ``mujoco.set_mjcb_time`` is replaced either way."""
+    slot, found = _timer_slot()
+    slot.value = found if on else None
 
 #: Positions of the C functions in ``MJ.table()``, for the kernels (module constants, so
 #: numba compiles them in).

@@ -171,6 +171,9 @@ class Scene:
     @classmethod
     def load(cls, table: TableSpec = TableSpec(), hand_mass: float = 0.0) -> Scene:
         model = compile_scene(table, hand_mass)
+        from ._mjc import profiler_timers
+
+        profiler_timers(False)  # 4 % of a step, read by nothing here (its docstring)
         data = mujoco.MjData(model)
         mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
         mujoco.mj_forward(model, data)
