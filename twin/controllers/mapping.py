@@ -28,17 +28,20 @@ Q_READY = np.array([0.0, np.pi / 2, 0.0, 0.0, -np.pi / 2, 0.0])
 
 
 @njit
-def map_pose(R_map, T_home, T_ready, scale, T_B_6, T_out):
+def map_pose(R_map, T_home, T_ready, scale, T_B_6, T_out, work=None):
     """``T_out = T_0_6`` commanded for the master stylus pose ``T_B_6`` (the map above).
 
     The products are written out (twin.kinematics._mat3), associated as in the map's
-    definition: ``((R_map dR) R_map^T) R_ready``."""
-    dR, A, B = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    definition: ``((R_map dR) R_map^T) R_ready``.  ``work`` (4, 3, 3): work space, allocated
+    when not given (the loop gives its own: four allocations are ~0.25 us there)."""
+    if work is None:
+        work = np.empty((4, 3, 3))
+    dR, A, B = work[0], work[1], work[2]
     mat3_mul_bt(T_B_6, T_home, dR)  # the upper-left 3x3 blocks: R H^T
     mat3_mul(R_map, dR, A)
     mat3_mul_bt(A, R_map, B)
     mat3_mul(B, T_ready, A)
-    dp = np.empty(3)
+    dp = work[3, 0]
     for i in range(3):
         dp[i] = T_B_6[i, 3] - T_home[i, 3]
     mat3_vec(R_map, dp, dp)

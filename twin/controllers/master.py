@@ -11,9 +11,11 @@ Kernels (``twin._jit.njit``; :class:`MasterController` and the compiled loop cal
 
 * ``master_estimate(geom, residual_limit, q, T, last_pose) -> (residual, valid)``: the pose
   of decoded angles ``q``; an invalid reading gets ``T = last_pose`` (held).
-* ``master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out)
-  -> (valid, limit_scale)``: the wrench to render and the motor torques, ``prm`` =
-  [feedback, force_scale, moment_scale, gravity_comp]; ``tau_g`` the counterbalance (N m).
+* ``master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out,
+  room=None) -> (valid, limit_scale)``: the wrench to render and the motor torques, ``prm``
+  = [feedback, force_scale, moment_scale, gravity_comp]; ``tau_g`` the counterbalance (N
+  m); ``room`` (7,) work space, allocated when not given (the loop gives its own: an
+  allocation a tick is ~60 ns there).
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ def master_estimate(geom, residual_limit, q, T, last_pose):
 
 
 @njit
-def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out):
+def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out,
+                  room=None):
     n = q.size
     any_w = False
     for i in range(6):
@@ -139,7 +142,8 @@ def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_
                 tau_out[i] = tau_g[i] if ratio <= 1.0 else tau_g[i] / ratio
             w_out[:] = 0.0
             return True, 0.0
-    room = np.empty(n)
+    if room is None:
+        room = np.empty(n)
     for i in range(n):
         r = limit[i] - abs(tau_g[i]) if grav else limit[i] - 0.0
         room[i] = r if r > 1e-300 else 1e-300

@@ -434,7 +434,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         for i in range(4):  # the master's last pose estimate (logged), its mapped pose sent
             for j in range(4):
                 T[i, j] = mlast[i, j]
-        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m)
+        map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m, sc[43])
         master_twist(net, T_m)
         have = master_port(net, tick, t, True, w_disp)
         if have:  # what the master holds (tick_open gives it to yours), not the sensed one
@@ -455,7 +455,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
             residual, valid = m_res[0], m_res[1] != 0.0
         else:
             residual, valid = master_estimate(mgeom, lp[LP_RESIDUAL_LIMIT], q, T, mlast)
-            map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m)
+            map_pose(R_map, T_home, T_ready, lp[LP_SCALE], T, T_m, sc[43])
             for i in range(7):
                 m_q[i] = q[i]
             pose_copy(m_T, T)
@@ -471,7 +471,8 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
         if valid:
             if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
                 master_gravity(fn, mgd, mgeom, q, tau_g)
-            ok_render, _ = master_render(mgeom, mprm, q, have, w_B, tau_g, mlimit, wcmd, tau)
+            ok_render, _ = master_render(mgeom, mprm, q, have, w_B, tau_g, mlimit, wcmd, tau,
+                                             sc[44])
             valid = ok_render
         if not valid:
             for i in range(6):
@@ -838,7 +839,8 @@ def scratch():
     passed in (each array argument costs the dispatcher).  No state survives a tick in them
     but a memo (``control``): the last master angles with their estimate, its map and
     (residual, valid), and the last pose command and set-point with the IK's answer, NaN at
-    first (a block's first tick computes them)."""
+    first (a block's first tick computes them).  ``sc[43]``, ``sc[44]``: the work space of
+    ``map_pose`` and ``master_render``."""
     f3, f4, f6, f7 = np.zeros(3), np.zeros(4), np.zeros(6), np.zeros(7)
     return (f7, np.zeros(7, np.int64), f6.copy(), f6.copy(), np.zeros(6, np.bool_), f7.copy(),
             np.zeros((4, 4)), f6.copy(), f7.copy(), np.zeros((4, 4)), np.zeros((4, 4)),
@@ -848,7 +850,8 @@ def scratch():
             f7.copy(), np.zeros(7, np.bool_), np.zeros((3, 3)), f3, np.zeros(9), f4,
             np.zeros((4, 4)), np.zeros((4, 4)), f6.copy(),
             np.full(7, np.nan), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros(2),
-            np.full(23, np.nan), np.zeros((3, 3)), np.zeros((3, 3)))
+            np.full(23, np.nan), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((4, 3, 3)),
+            f7.copy())
 
 
 @njit(nogil=True)  # the log's writer thread runs its Python parts meanwhile
