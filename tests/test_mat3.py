@@ -78,3 +78,5 @@ def test_mat_view_is_the_reshape_and_a_view(fn):
     assert ns[6] == -1.0
     with pytest.raises(IndexError, match="fewer than rows"):
         fn(ns, 30, 4, 4)
+    with pytest.raises(IndexError, match="start must be >= 0"):
+        fn(ns, -16, 4, 4)  # (a slice from -16 would be the last 16: not what is meant)

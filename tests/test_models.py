@@ -63,25 +63,51 @@ def test_bad_table_is_rejected(kw, match):
         scene.compile_scene(scene.TableSpec(**kw))
 
 
+def _step_time(s, steps=200):
+    """MuJoCo's timed step time after ``steps`` steps of scene ``s`` under a constant push,
+    and the state they reach."""
+    d = s.data
+    d.qfrc_applied[:] = 0.5 * np.arange(s.model.nv) / s.model.nv  # some motion
+    for _ in range(steps):
+        mujoco.mj_step(s.model, d)
+    state = np.concatenate([d.qpos, d.qvel, d.qacc, d.sensordata])
+    return d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration, state
+
+
 def test_the_scene_steps_without_mujocos_profiler_timers_and_the_same_physics():
-    """A twin scene switches MuJoCo's profiler timers off (the mujoco package's
-    ``mjcb_time``: 4 % of a step, read by nothing in the twin): ``d.timer``'s times stay
-    at zero; ``profiler_timers(True)`` brings back the package's callback; the physics is
-    the same bits either way."""
+    """Loading a twin scene switches MuJoCo's profiler timers off (the mujoco package's
+    ``mjcb_time``: 4 % of a step, read by nothing in the twin), though they were on:
+    ``d.timer``'s times stay at zero; ``profiler_timers(True)`` brings back the package's
+    timer; the physics is the same bits either way."""
     from twin.sim._mjc import profiler_timers
 
-    states = []
     try:
-        for timers in (False, True):
-            s = scene.Scene.load(hand_mass=0.3)  # switches them off
-            profiler_timers(timers)
-            d = s.data
-            d.qfrc_applied[:] = 0.5 * np.arange(s.model.nv) / s.model.nv  # some motion
-            for _ in range(200):
-                mujoco.mj_step(s.model, d)
-            step_time = d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration
-            assert (step_time > 0.0) if timers else (step_time == 0.0)
-            states.append(np.concatenate([d.qpos, d.qvel, d.qacc, d.sensordata]))
+        profiler_timers(True)
+        off_time, off_state = _step_time(scene.Scene.load(hand_mass=0.3))
+        s = scene.Scene.load(hand_mass=0.3)
+        profiler_timers(True)
+        on_time, on_state = _step_time(s)
     finally:
         profiler_timers(False)
-    assert np.array_equal(states[0], states[1]) and np.abs(states[0][:19]).max() > 0
+    assert off_time == 0.0 and on_time > 0.0
+    assert np.array_equal(off_state, on_state) and np.abs(off_state[:19]).max() > 0
+
+
+def test_a_timer_of_the_users_own_is_left_alone():
+    """A timer set with ``mujoco.set_mjcb_time`` is neither cleared by loading a scene nor
+    replaced by ``profiler_timers``: MuJoCo's step times come from it."""
+    from twin.sim._mjc import profiler_timers
+
+    clock = iter(range(0, 10**9, 2))  # 2 "seconds" a call
+    try:
+        mujoco.set_mjcb_time(lambda: float(next(clock)))
+        s = scene.Scene.load()
+        profiler_timers(True)
+        profiler_timers(False)
+        assert mujoco.get_mjcb_time() is not None
+        step_time, _ = _step_time(s, steps=3)
+    finally:
+        mujoco.set_mjcb_time(None)
+        profiler_timers(False)
+    # the fake clock's whole seconds (a real clock's would be microseconds), two a read
+    assert step_time >= 3 * 2.0 and step_time % 2.0 == 0.0

@@ -71,6 +71,43 @@ def test_gravity_comp_is_served_first_and_the_logged_wrench_is_the_rendered_one(
     np.testing.assert_allclose(out.wrench_cmd, w * out.limit_scale, rtol=1e-12)
 
 
+@pytest.mark.parametrize("grav", [False, True])
+def test_the_loops_work_space_changes_no_value(grav):
+    """``map_pose`` and ``master_render`` with the work space the loop gives them (used
+    before, holding garbage) give the bits they give allocating their own, at a torque
+    limit that binds; a work space of the wrong size is refused, not written past."""
+    from twin.controllers.mapping import map_pose
+    from twin.controllers.master import master_render
+
+    tm = TeleopMap()
+    T = DEV.forward(DEV.home + np.array([0.1, -0.05, 0.08, -0.1, 0.04, 0.02, 0.3]))
+    args = (tm.R_map, tm.T_master_home, tm.T_slave_ready, 0.5, T)
+    own, given = np.empty((4, 4)), np.empty((4, 4))
+    map_pose(*args, own)
+    map_pose(*args, given, np.full((4, 3, 3), np.nan))
+    assert np.array_equal(own, given)
+    with pytest.raises(ValueError, match="work must be of shape"):
+        map_pose(*args, given, np.zeros((3, 3, 3)))
+    geom, q = DEV.kernel_geometry, DEV.home.copy()
+    prm = np.array([1.0, 1.0, 1.0, 1.0 if grav else 0.0])
+    limit = np.array([0.58, 0.095, 0.095, 0.58, 0.095, 0.095, 0.0015])
+    tau_g = np.array([0.3, 0.02, -0.02, 0.3, 0.01, -0.01, 0.0])
+    w = np.array([5.0, 8.0, 20.0, 0.3, 0.2, 0.1])
+    outs = []
+    for room in (None, np.full(7, np.nan)):
+        w_out, tau = np.empty(6), np.empty(7)
+        ok, factor = (master_render(geom, prm, q, True, w, tau_g, limit, w_out, tau)
+                      if room is None else
+                      master_render(geom, prm, q, True, w, tau_g, limit, w_out, tau, room))
+        outs.append((ok, factor, w_out, tau))
+    assert outs[0][0] and 0.0 < outs[0][1] < 1.0  # the limit binds
+    assert outs[0][:2] == outs[1][:2]
+    assert np.array_equal(outs[0][2], outs[1][2]) and np.array_equal(outs[0][3], outs[1][3])
+    with pytest.raises(ValueError, match="room must hold"):
+        master_render(geom, prm, q, True, w, tau_g, limit, np.empty(6), np.empty(7),
+                      np.empty(6))
+
+
 def test_a_reading_that_does_not_close_is_rejected():
     enc = EncoderBank.master()
     ctrl = MasterController(enc, np.ones(7))

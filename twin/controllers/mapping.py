@@ -32,10 +32,13 @@ def map_pose(R_map, T_home, T_ready, scale, T_B_6, T_out, work=None):
     """``T_out = T_0_6`` commanded for the master stylus pose ``T_B_6`` (the map above).
 
     The products are written out (twin.kinematics._mat3), associated as in the map's
-    definition: ``((R_map dR) R_map^T) R_ready``.  ``work`` (4, 3, 3): work space, allocated
-    when not given (the loop gives its own: four allocations are ~0.25 us there)."""
+    definition: ``((R_map dR) R_map^T) R_ready``.  ``work`` (4, 3, 3) float: work space,
+    allocated when not given (the loop gives its own: four allocations are ~0.25 us
+    there); another shape is refused."""
     if work is None:
         work = np.empty((4, 3, 3))
+    elif work.shape[0] != 4 or work.shape[1] != 3 or work.shape[2] != 3:
+        raise ValueError("map_pose: work must be of shape (4, 3, 3)")
     dR, A, B = work[0], work[1], work[2]
     mat3_mul_bt(T_B_6, T_home, dR)  # the upper-left 3x3 blocks: R H^T
     mat3_mul(R_map, dR, A)

@@ -14,8 +14,8 @@ Kernels (``twin._jit.njit``; :class:`MasterController` and the compiled loop cal
 * ``master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_out,
   room=None) -> (valid, limit_scale)``: the wrench to render and the motor torques, ``prm``
   = [feedback, force_scale, moment_scale, gravity_comp]; ``tau_g`` the counterbalance (N
-  m); ``room`` (7,) work space, allocated when not given (the loop gives its own: an
-  allocation a tick is ~60 ns there).
+  m); ``room`` (n,) float work space (n = ``q.size``), allocated when not given (the
+  loop gives its own: an allocation a tick is ~60 ns there); a shorter one is refused.
 """
 
 from __future__ import annotations
@@ -144,6 +144,8 @@ def master_render(geom, prm, q, have_wrench, wrench_B, tau_g, limit, w_out, tau_
             return True, 0.0
     if room is None:
         room = np.empty(n)
+    elif room.size < n:
+        raise ValueError("master_render: room must hold q.size values")
     for i in range(n):
         r = limit[i] - abs(tau_g[i]) if grav else limit[i] - 0.0
         room[i] = r if r > 1e-300 else 1e-300

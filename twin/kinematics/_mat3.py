@@ -84,7 +84,9 @@ def pose_copy(dst, src):
 @njit
 def mat_view(a, start, rows, cols):
     """The ``rows`` x ``cols`` C-order view of the vector ``a[start:start + rows * cols]``
-    (any stride), as ``reshape`` gives it: writes through it reach ``a``."""
+    (any stride; ``start`` >= 0), as ``reshape`` gives it: writes through it reach ``a``."""
+    if start < 0:
+        raise IndexError("mat_view: start must be >= 0")
     s = a[start:start + rows * cols]
     if s.size != rows * cols:
         raise IndexError("mat_view: the vector holds fewer than rows * cols values there")

@@ -74,6 +74,9 @@ class LiveSession:
             try:
                 import mujoco.viewer
 
+                from twin.sim._mjc import profiler_timers
+
+                profiler_timers(True)  # the viewer's profiler reads them; the run is paced
                 self.viewer = mujoco.viewer.launch_passive(loop.model, loop.data)
             except Exception:
                 self.close()

@@ -223,11 +223,9 @@ MJ = _Addresses()
 
 
 @functools.cache
-def _timer_slot() -> tuple[ctypes.c_void_p, int | None]:
-    """MuJoCo's global ``mjcb_time`` (a pointer in libmujoco) and the callback it held when
-    first looked at (the mujoco package's own, or None)."""
-    slot = ctypes.c_void_p.in_dll(ctypes.CDLL(library_path()), "mjcb_time")
-    return slot, slot.value
+def _timer_slot() -> ctypes.c_void_p:
+    """MuJoCo's global ``mjcb_time`` (a pointer in libmujoco)."""
+    return ctypes.c_void_p.in_dll(ctypes.CDLL(library_path()), "mjcb_time")
 
 
 def profiler_timers(on: bool) -> None:
@@ -235,13 +233,18 @@ def profiler_timers(on: bool) -> None:
 
     The mujoco Python package installs a steady-clock ``mjcb_time``, which MuJoCo calls
     at the start and end of every timed stage of a step: 0.73 us of a 17.1 us ``mj_step``
-    of the twin's scene here (16.3 us without; benchmarks/loop.py prints both).  The twin
+    of the twin's scene here (16.4 us without; benchmarks/loop.py prints both).  The twin
     reads no timer, so its scenes switch them off (:meth:`twin.sim.scene.Scene.load`); no
-    physics value changes, ``d.timer`` stays at zero.  ``profiler_timers(True)`` puts back
-    the callback found when this was first called (for MuJoCo's viewer's profiler, say);
-    a callback set since through ``mujoco.set_mjcb_time`` is replaced either way."""
-    slot, found = _timer_slot()
-    slot.value = found if on else None
+    physics value changes, the times in ``d.timer`` stay at zero.  ``on`` puts back the
+    package's own timer (``mujoco.set_mjcb_time(None)`` does that).  A timer of the user's
+    own (``mujoco.set_mjcb_time(f)``) is left alone either way."""
+    if mujoco.get_mjcb_time() is not None:
+        return
+    if on:
+        mujoco.set_mjcb_time(None)
+    else:
+        _timer_slot().value = None
+
 
 #: Positions of the C functions in ``MJ.table()``, for the kernels (module constants, so
 #: numba compiles them in).

@@ -170,6 +170,13 @@ class Scene:
 
     @classmethod
     def load(cls, table: TableSpec = TableSpec(), hand_mass: float = 0.0) -> Scene:
+        """The scene compiled (its table, the operator's hand of ``hand_mass`` kg on the
+        stylus; 0: none), at the ``home`` keyframe, forward-computed.
+
+        Switches MuJoCo's profiler timers off for the whole process
+        (:func:`twin.sim._mjc.profiler_timers`: 4 % of a step; the times in every
+        ``mjData.timer`` stay 0 afterwards, unless you switch them back on or set a timer
+        of your own, which is left alone)."""
         model = compile_scene(table, hand_mass)
         from ._mjc import profiler_timers
 

@@ -472,7 +472,7 @@ def control(t, t0, fn, lp, ls, mjb, idx, dev, ctl, gsd, mgd, tk, sc, ev, k_cmd, 
             if mprm[3] != 0.0:  # the active counterbalance (§6.2.2)
                 master_gravity(fn, mgd, mgeom, q, tau_g)
             ok_render, _ = master_render(mgeom, mprm, q, have, w_B, tau_g, mlimit, wcmd, tau,
-                                             sc[44])
+                                         sc[44])
             valid = ok_render
         if not valid:
             for i in range(6):
