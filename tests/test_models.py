@@ -79,8 +79,9 @@ def test_the_scene_steps_without_mujocos_profiler_timers_and_the_same_physics():
     ``mjcb_time``: 4 % of a step, read by nothing in the twin), though they were on:
     ``d.timer``'s times stay at zero; ``profiler_timers(True)`` brings back the package's
     timer; the physics is the same bits either way."""
-    from twin.sim._mjc import profiler_timers
+    from twin.sim._mjc import _timer_slot, profiler_timers
 
+    was_on = _timer_slot().value is not None
     try:
         profiler_timers(True)
         off_time, off_state = _step_time(scene.Scene.load(hand_mass=0.3))
@@ -88,7 +89,7 @@ def test_the_scene_steps_without_mujocos_profiler_timers_and_the_same_physics():
         profiler_timers(True)
         on_time, on_state = _step_time(s)
     finally:
-        profiler_timers(False)
+        profiler_timers(was_on)
     assert off_time == 0.0 and on_time > 0.0
     assert np.array_equal(off_state, on_state) and np.abs(off_state[:19]).max() > 0
 
@@ -96,18 +97,19 @@ def test_the_scene_steps_without_mujocos_profiler_timers_and_the_same_physics():
 def test_a_timer_of_the_users_own_is_left_alone():
     """A timer set with ``mujoco.set_mjcb_time`` is neither cleared by loading a scene nor
     replaced by ``profiler_timers``: MuJoCo's step times come from it."""
-    from twin.sim._mjc import profiler_timers
+    from twin.sim._mjc import _timer_slot, profiler_timers
 
+    was_on = _timer_slot().value is not None
     clock = iter(range(0, 10**9, 2))  # 2 "seconds" a call
     try:
         mujoco.set_mjcb_time(lambda: float(next(clock)))
         s = scene.Scene.load()
         profiler_timers(True)
         profiler_timers(False)
-        assert mujoco.get_mjcb_time() is not None
+        assert _timer_slot().value is not None  # MuJoCo's own slot, not the bindings' record
         step_time, _ = _step_time(s, steps=3)
     finally:
         mujoco.set_mjcb_time(None)
-        profiler_timers(False)
+        profiler_timers(was_on)
     # the fake clock's whole seconds (a real clock's would be microseconds), two a read
     assert step_time >= 3 * 2.0 and step_time % 2.0 == 0.0

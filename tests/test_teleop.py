@@ -82,10 +82,11 @@ def test_the_loops_work_space_changes_no_value(grav):
     tm = TeleopMap()
     T = DEV.forward(DEV.home + np.array([0.1, -0.05, 0.08, -0.1, 0.04, 0.02, 0.3]))
     args = (tm.R_map, tm.T_master_home, tm.T_slave_ready, 0.5, T)
-    own, given = np.empty((4, 4)), np.empty((4, 4))
+    own, given, work = np.empty((4, 4)), np.empty((4, 4)), np.full((4, 3, 3), np.nan)
     map_pose(*args, own)
-    map_pose(*args, given, np.full((4, 3, 3), np.nan))
+    map_pose(*args, given, work)
     assert np.array_equal(own, given)
+    assert np.isfinite(work[:3]).all() and np.isfinite(work[3, 0]).all()  # it was used
     with pytest.raises(ValueError, match="work must be of shape"):
         map_pose(*args, given, np.zeros((3, 3, 3)))
     geom, q = DEV.kernel_geometry, DEV.home.copy()
@@ -94,7 +95,8 @@ def test_the_loops_work_space_changes_no_value(grav):
     tau_g = np.array([0.3, 0.02, -0.02, 0.3, 0.01, -0.01, 0.0])
     w = np.array([5.0, 8.0, 20.0, 0.3, 0.2, 0.1])
     outs = []
-    for room in (None, np.full(7, np.nan)):
+    room_given = np.full(7, np.nan)
+    for room in (None, room_given):
         w_out, tau = np.empty(6), np.empty(7)
         ok, factor = (master_render(geom, prm, q, True, w, tau_g, limit, w_out, tau)
                       if room is None else
@@ -103,6 +105,7 @@ def test_the_loops_work_space_changes_no_value(grav):
     assert outs[0][0] and 0.0 < outs[0][1] < 1.0  # the limit binds
     assert outs[0][:2] == outs[1][:2]
     assert np.array_equal(outs[0][2], outs[1][2]) and np.array_equal(outs[0][3], outs[1][3])
+    assert np.isfinite(room_given).all()  # it was used
     with pytest.raises(ValueError, match="room must hold"):
         master_render(geom, prm, q, True, w, tau_g, limit, np.empty(6), np.empty(7),
                       np.empty(6))

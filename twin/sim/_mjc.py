@@ -233,9 +233,11 @@ def profiler_timers(on: bool) -> None:
 
     The mujoco Python package installs a steady-clock ``mjcb_time``, which MuJoCo calls
     at the start and end of every timed stage of a step: 0.73 us of a 17.1 us ``mj_step``
-    of the twin's scene here (16.4 us without; benchmarks/loop.py prints both).  The twin
-    reads no timer, so its scenes switch them off (:meth:`twin.sim.scene.Scene.load`); no
-    physics value changes, the times in ``d.timer`` stay at zero.  ``on`` puts back the
+    of the twin's scene here, measured under load (benchmarks/loop.py prints both, e.g.
+    16.9 and 16.2 us on a quiet machine).  The twin reads no timer, so its scenes switch
+    them off (:meth:`twin.sim.scene.Scene.load`); no physics value changes; the times in
+    ``d.timer`` stop advancing (0 in data made since).  A timer installed from C (not
+    through ``mujoco.set_mjcb_time``) is not seen, and is cleared.  ``on`` puts back the
     package's own timer (``mujoco.set_mjcb_time(None)`` does that).  A timer of the user's
     own (``mujoco.set_mjcb_time(f)``) is left alone either way."""
     if mujoco.get_mjcb_time() is not None:

@@ -175,8 +175,8 @@ class Scene:
 
         Switches MuJoCo's profiler timers off for the whole process
         (:func:`twin.sim._mjc.profiler_timers`: 4 % of a step; the times in every
-        ``mjData.timer`` stay 0 afterwards, unless you switch them back on or set a timer
-        of your own, which is left alone)."""
+        ``mjData.timer`` stop advancing, 0 in data made since, unless you switch them back
+        on; a timer of your own is left alone)."""
         model = compile_scene(table, hand_mass)
         from ._mjc import profiler_timers
 
