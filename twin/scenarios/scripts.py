@@ -63,8 +63,8 @@ def segment_motion(home, segs, seg_time, two, ts, T, twist):
             R[j, j], R[j, m], R[m, j], R[m, m] = c, -s, s, c
             # written out (twin.kinematics._mat3): np.dot's BLAS call cost 0.2 us a time,
             # more than the rest.  The same bits as np.dot for the scenarios' home (its
-            # rotation a signed permutation; the goldens of tests/test_parity.py); for
-            # another home, within an ulp of it (BLAS fuses multiply-adds, this does not)
+            # rotation the identity; the goldens of tests/test_parity.py); for another
+            # home, within an ulp of it (BLAS fuses multiply-adds, this does not)
             mat3_mul(R, H, T[r, :3, :3])
         twist[r, axis] = v
 
