@@ -1,8 +1,9 @@
 """Benchmark of the coupled teleoperation loop (a benchmark, not a test: it prints).
 
 One run reports, in one process so that the ratios are robust to the machine's load:
-- the free-motion loop with full logging (``twin run``'s own path: blocks of ticks, the
-  MCAP writer thread) and without logging: ticks per second, real-time factor, and the
+- the free-motion loop with full logging (``twin run``'s own path: calls of 20 blocks of
+  ticks, each block handed to the MCAP writer thread from the compiled kernel) and without
+  logging: ticks per second, real-time factor, and the
   loop rate as a fraction of the bare ``mj_step`` rate of the same scene (hand on the
   stylus, from Python), stepped between the loop's blocks so that both rates see the same
   machine speed (a shared VM's speed drifts by 2x within a minute);
@@ -35,7 +36,7 @@ from twin import scenarios  # noqa: E402
 from twin.log import RunLogger  # noqa: E402
 from twin.sim._mjc import profiler_timers  # noqa: E402
 from twin.sim.scene import Scene  # noqa: E402
-from twin.teleop.loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
+from twin.teleop.loop import TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
 from twin.teleop.run import IDEAL_LAYOUT  # noqa: E402
 
 
@@ -89,12 +90,9 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
         for _ in range(n_seg):
             t0 = time.perf_counter()
             done = 0
-            while done < per_seg:
-                k = min(BLOCK_TICKS, per_seg - done)
-                rows = loop.step(k)
-                if log is not None:
-                    log.write_block(rows[:, :IDEAL_LAYOUT.width], loop.pop_events())
-                done += k
+            while done < per_seg:  # twin run's calls: each block to the log from the kernel
+                k = min(loop.run_ticks, per_seg - done)
+                done += len(loop.step(k, log))
             wall = time.perf_counter() - t0
             if log is not None:  # the writer's last block of the segment: timed apart
                 log.flush()

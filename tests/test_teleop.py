@@ -16,7 +16,7 @@ from twin.hardware import EncoderBank
 from twin.kinematics import CrsA465, HapticMaster, exp_so3
 from twin.log import read_run
 from twin.log.ticks import TELEOP_LAYOUT
-from twin.teleop.loop import LoopConfig, Push, TeleopLoop
+from twin.teleop.loop import BLOCK_TICKS, LoopConfig, Push, TeleopLoop
 from twin.teleop.run import run_scenario
 from twin.teleop.safety import Watchdog
 
@@ -354,10 +354,10 @@ def test_the_tsc_counts_seconds_as_the_os_clock_does():
 def test_a_run_that_raises_is_reported_as_error(tmp_path, monkeypatch):
     real_step = TeleopLoop.step
 
-    def step(self, n):
+    def step(self, n, log=None):  # a block at a time: the raise comes after tick 50
         if self.tick_index >= 50:
             raise RuntimeError("boom")
-        return real_step(self, n)
+        return real_step(self, min(n, BLOCK_TICKS), log)
 
     monkeypatch.setattr(TeleopLoop, "step", step)
     with pytest.raises(RuntimeError):
@@ -427,10 +427,10 @@ def test_log_has_every_topic_and_the_scenario_metadata(tmp_path):
 def test_interrupted_run_leaves_a_readable_log(tmp_path, monkeypatch):
     real_step = TeleopLoop.step
 
-    def step(self, n):
+    def step(self, n, log=None):  # a block at a time: the interrupt comes after tick 150
         if self.tick_index >= 150:
             raise KeyboardInterrupt
-        return real_step(self, n)
+        return real_step(self, min(n, BLOCK_TICKS), log)
 
     monkeypatch.setattr(TeleopLoop, "step", step)
     with pytest.raises(KeyboardInterrupt):

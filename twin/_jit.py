@@ -36,7 +36,8 @@ _PACKAGE = Path(__file__).resolve().parent
 # freezes at compile time (``twin.log.ticks``'s layout, the kinematics' parameters).
 _NOT_COMPILED_DIRS = ("design", "env", "live", "render", "report", "study", "sweep")
 _NOT_COMPILED_FILES = ("cli.py", "check.py", "_outputs.py")
-_COMPILED_IN_PARTLY = {"log": ("_kernels.py", "ticks.py"), "scenarios": ("scripts.py",)}
+_COMPILED_IN_PARTLY = {"log": ("_kernels.py", "handoff.py", "ticks.py"),
+                       "scenarios": ("scripts.py",)}
 
 
 def _compiled_in(rel: Path) -> bool:
@@ -107,7 +108,7 @@ def cache_is_warm() -> bool:
     """Whether the loop's compiled kernels are in the on-disk cache (no compile ahead)."""
     if not JIT_ENABLED:
         return True
-    return any(Path(os.environ["NUMBA_CACHE_DIR"]).rglob("kernel.run_block-*.nbi"))
+    return any(Path(os.environ["NUMBA_CACHE_DIR"]).rglob("kernel.run_blocks-*.nbi"))
 
 
 def njit(fn=None, **options):

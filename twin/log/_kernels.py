@@ -8,7 +8,9 @@ runs here without the GIL, so the loop's thread is not held up by it.
 * :func:`block_records` writes the MCAP Message records of a block's chunk: the ``/ticks``
   block, then for each published row its Foxglove-facing protobuf messages (templates of
   ``twin.log.fox`` with the row's doubles and timestamp filled in);
-* :func:`message_indexes` writes the chunk's MessageIndex records.
+* :func:`message_indexes` writes the chunk's MessageIndex records;
+* :func:`take_block` checks and copies a block handed over, and :func:`hand_over` hands
+  one over from a compiled kernel of ticks (twin.log.handoff).
 
 All arithmetic on bit patterns is uint64 with explicit ``np.uint64`` constants: numba turns a
 mix of uint64 and int64 into float64.  The decoder (``codec.BlockDecoder``) is plain numpy,
@@ -19,7 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin._ccall import ccall_i64, load_acquire, store_release
 from twin._jit import JIT_ENABLED, njit
+
+from .handoff import HS_HANDED, HS_MAX_BLOCK, HS_N, HS_ON_DISK, HS_OPEN, HS_ROWS, HS_T_LAST
 
 RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED = range(8)
 HISTORY = 3
@@ -453,6 +458,35 @@ def take_block(rows, block, t_last, max_block):
     return True
 
 
+@njit(nogil=True)
+def hand_over(rows, buffer, hs, wake):
+    """Hand ``rows`` (n, w) to the writer thread from a compiled kernel (the protocol of
+    twin.log.handoff): if no block is in flight and the logger is open, the rows checked
+    and copied into ``buffer`` (:func:`take_block`), the counters, then the wake-up byte
+    (``write(2)``).  Returns True if handed over; False leaves everything as it was, for
+    Python's ``write_block`` to hand the rows over (it waits, grows the buffer, and names
+    what is wrong with them)."""
+    n = rows.shape[0]
+    if hs[HS_OPEN] == 0.0 or n > buffer.shape[0] or load_acquire(hs, HS_ON_DISK) != hs[HS_HANDED]:
+        return False
+    if rows.shape[1] != buffer.shape[1] or not take_block(rows, buffer[:n], hs[HS_T_LAST],
+                                                          hs[HS_MAX_BLOCK]):
+        return False
+    t_last, handed = hs[HS_T_LAST], hs[HS_HANDED]
+    hs[HS_N] = n
+    hs[HS_T_LAST] = rows[n - 1, 0]
+    hs[HS_ROWS] += n
+    store_release(hs, HS_HANDED, handed + 1.0)  # the block, then the count, then the byte
+    if ccall_i64(wake[2], (wake[0], wake[1], 1)) != 1:
+        # no byte, so the writer never looks at it: taken back (Python's os.write then
+        # raises the reason)
+        hs[HS_ROWS] -= n
+        hs[HS_T_LAST] = t_last
+        store_release(hs, HS_HANDED, handed)
+        return False
+    return True
+
+
 def _quiet(fn):
     """With NUMBA_DISABLE_JIT=1 the kernels run as Python on numpy scalars, where the uint64
     wrap-around they rely on warns; compiled code does not."""
@@ -468,6 +502,6 @@ def _quiet(fn):
 
 if not JIT_ENABLED:
     for _name in ("costs", "integral_costs", "residual_planes", "encode_block",
-                  "block_records", "message_indexes", "take_block"):
+                  "block_records", "message_indexes", "take_block", "hand_over"):
         globals()[_name] = _quiet(globals()[_name])
     del _name

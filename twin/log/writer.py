@@ -13,7 +13,9 @@ Robustness:
   the ``scenario`` metadata record are on disk before the constructor returns;
 - one chunk per block, written whole and straight to the OS; :meth:`write_block` waits until
   the blocks before the one it is handed are on disk (at most one block in flight), so a
-  killed process loses at most the caller's unhanded rows and the last block handed over;
+  killed process loses at most the caller's unhanded rows and the last block handed over.
+  A compiled kernel of ticks hands its blocks over by the same rule without coming back to
+  Python (:meth:`kernel_handoff`, twin.log.handoff);
 - an exception or KeyboardInterrupt inside the ``with`` block writes an ``/events`` message
   and a ``run_end`` metadata record, finishes the file (summary and footer), joins the writer
   thread and re-raises; SIGTERM (if nobody handles it) becomes ``SystemExit(143)`` the same
@@ -42,6 +44,7 @@ from twin._signals import signals_masked
 from . import codec
 from .fox import SCHEMAS, FoxgloveTopics, encode_log
 from .fox import published_rows as fox_published
+from .handoff import HS_N, HS_ROWS, HS_T_LAST, TAG_KERNEL, Handoff
 from .mcapfile import McapWriter
 from .schemas import (
     EVENTS_TOPIC,
@@ -104,17 +107,19 @@ class _Shared:
     and the file, never the RunLogger, so a dropped logger can still be garbage-collected
     (and then finishes its file).
 
-    The hand-over is C-level (a ``SimpleQueue``, a plain lock): after a compiled block of
-    ticks the interpreter's code and data are cold, and a ``Condition``'s Python took
-    13 us a block there (7 us after a sleep)."""
+    The hand-over is C-level (a ``SimpleQueue``, a pipe's byte, counters in an array:
+    twin.log.handoff): after a compiled block of ticks the interpreter's code and data are
+    cold, and a ``Condition``'s Python took 13 us a block there (7 us after a sleep)."""
 
     def __init__(self):
         self.items: queue.SimpleQueue = queue.SimpleQueue()
-        #: held from a block's hand-over until it is on disk (the writer releases it): at
-        #: most one block in flight
-        self.in_flight = threading.Lock()
+        #: the counters, the buffer of the block in flight and the wake-up (set before the
+        #: writer thread starts)
+        self.handoff: Handoff | None = None
         self.lock = threading.Lock()  # the counters below and ``failure``
         self.failure: BaseException | None = None
+        #: the writer thread's events outside blocks, written with the next chunk
+        self.events: list[tuple[int, bytes]] = []
         self.rows_on_disk = 0
         self.t_on_disk = float("nan")  # time of the last row on disk
         # writer-thread costs, for the benchmark
@@ -224,9 +229,6 @@ class RunLogger:
         self._pending_signal: int | None = None
         self._raised: int | None = None  # a signal raised as an exception (see write_block)
         self._signal_reason: str | None = None
-        self._t_last = 0.0
-        self._rows = 0
-        self._buffer = np.empty((100, layout.width))  # the block handed over (one in flight)
         self._closed = True  # until the file is set up (also what __del__ looks at)
         self._shared = _Shared()
 
@@ -295,6 +297,7 @@ class RunLogger:
         except BaseException as e:
             _end_unstarted(writer, e)
             raise
+        self._handoff = self._shared.handoff = Handoff(layout.width, self._max_block)
         self._thread = threading.Thread(
             target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
             args=(self._shared, writer, encoder, chunk, events_id))
@@ -309,6 +312,7 @@ class RunLogger:
         except BaseException as e:
             if self._closed:  # the thread did not start: the file is still ours
                 _end_unstarted(writer, e)
+                self._handoff.close()
             else:
                 self.close(*_ending(e))
             raise
@@ -369,29 +373,22 @@ class RunLogger:
         ev = [(_check_event(et, lvl, txt), lvl, txt) for et, lvl, txt in events] if events \
             else ()
         n = len(rows)
-        sh = self._shared
+        sh, ho = self._shared, self._handoff
         self._critical = True
-        held = False  # in_flight taken for this block and not handed over
         try:
-            while not held:  # until the previous block is on disk (or the writer is gone)
-                held = sh.in_flight.acquire(timeout=0.05)
-                if not held and not self._thread.is_alive():
-                    self._check_failure()
-                    raise RuntimeError(f"twin.log: the writer thread of {self.path} ended")
+            # until the previous block is on disk (or the writer is gone)
+            if ho.in_flight() and not ho.wait_on_disk(self._thread.is_alive):
+                self._check_failure()
+                raise RuntimeError(f"twin.log: the writer thread of {self.path} ended")
             self._check_failure()
             # the writer is done with the buffer: reuse it (no allocation, no page faults)
-            if self._buffer.shape[0] < n:
-                self._buffer = np.empty((n, self._width))
-            block = self._buffer[:n]
-            if not self._take(rows, block, self._t_last, self._max_block):
+            block = ho.buffer_for(n)
+            if not self._take(rows, block, self.t_last, self._max_block):
                 raise LogValidationError(self._time_problem(rows[:, 0]))
             sh.items.put(("block", block, ev))
-            held = False  # the writer releases it once the block is on disk
-            self._t_last = float(block[n - 1, 0])
-            self._rows += n
+            ho.handed(block)
+            ho.post()  # the writer counts it on disk once it is
         finally:
-            if held:
-                sh.in_flight.release()  # nothing handed over
             self._critical = False
             # a signal deferred meanwhile wins over an error of the block (run_end then says
             # interrupted, not error)
@@ -401,9 +398,9 @@ class RunLogger:
     def _time_problem(self, t: np.ndarray) -> str:
         if not np.all(np.isfinite(t)):
             return f"write_block: times must be finite, got {t[~np.isfinite(t)][:3].tolist()}"
-        if t[0] < self._t_last:
+        if t[0] < self.t_last:
             what = "must not be negative" if t[0] < 0 else \
-                f"is before the previous block's last row at {self._t_last!r} s"
+                f"is before the previous block's last row at {self.t_last!r} s"
             return f"write_block: the first row's time {float(t[0])!r} s {what}"
         if t[-1] - t[0] > self._max_block:
             return (f"write_block: the block spans {float(t[-1] - t[0])!r} s, more than "
@@ -442,6 +439,7 @@ class RunLogger:
         try:
             self._check_failure()
             sh.items.put(item)
+            sh.handoff.post()
         finally:
             self._critical = False
             if self._pending_signal is not None:  # as in write_block: the signal wins
@@ -471,17 +469,20 @@ class RunLogger:
             if status != "completed":
                 level = "error" if status == "error" else "warning"
                 text = f"run {status}: {reason}" if reason else f"run {status}"
-                items.append(("event", round(self._t_last * _NS), level, text))
+                items.append(("event", round(self.t_last * _NS), level, text))
             run_end = encode_metadata("run_end", {
-                "status": status, "reason": reason, "t_end": self._t_last,
-                "rows": self._rows})
+                "status": status, "reason": reason, "t_end": self.t_last,
+                "rows": self.rows})
             items.append(("close", run_end))
+            sh.handoff.stop_kernels()
             for item in items:
                 sh.items.put(item)
+                sh.handoff.post()
             self._closed = True
             self.status = status
             while self._thread.is_alive():
                 self._thread.join(0.1)
+            sh.handoff.close()
         finally:
             self._closing = False
             self._closed = True
@@ -507,12 +508,22 @@ class RunLogger:
     @property
     def t_last(self) -> float:
         """The time of the last row handed over (s)."""
-        return self._t_last
+        return float(self._handoff.hs[HS_T_LAST])
 
     @property
     def rows(self) -> int:
         """Rows handed over so far."""
-        return self._rows
+        return int(self._handoff.hs[HS_ROWS])
+
+    def kernel_handoff(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(buffer, hs, wake): what a compiled kernel of ticks takes to hand its blocks
+        over itself (``twin.log._kernels.hand_over``; twin.log.handoff), valid while the
+        logger is open.  Raises RuntimeError if it is closed, and the writer's failure if
+        it failed."""
+        if self._closed:
+            raise RuntimeError(f"RunLogger({str(self.path)!r}) is closed")
+        self._check_failure()
+        return self._handoff.kernel_args()
 
     def writer_stats(self) -> dict:
         """The writer thread's work so far: blocks written, its CPU time (s), bytes on disk,
@@ -590,64 +601,79 @@ def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: li
 
 def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                    chunk: _ChunkBuilder, events_id: int) -> None:
-    """Take items off the queue in order and write them; on a failure keep only trying to
-    finish the file (the caller sees the failure at its next call)."""
-    events: list[tuple[int, bytes]] = []  # events outside blocks, written with the next chunk
+    """Take the items in the order they were handed over (the pipe's tags: a kernel's block
+    in the buffer, or the queue's next item) and write them; on a failure keep only trying
+    to finish the file (the caller sees the failure at its next call)."""
+    ho = sh.handoff
     while True:
-        item = sh.items.get()
-        kind = item[0]
-        cpu = time.thread_time()
-        try:
-            if sh.failure is not None and kind != "close":
-                if kind == "flush":
-                    item[1].set()
-                elif kind == "block":
-                    sh.in_flight.release()
-                continue
-            if kind == "block":
-                _, rows, block_events = item
-                mode, ref, h = encoder.plan(rows)
-                extra = [(events_id, tn, encode_log(tn, lvl, txt))
-                         for tn, lvl, txt in block_events]
-                extra.extend((events_id, tn, data) for tn, data in events)
-                events.clear()
-                chunk.write(writer, encoder.state, rows, mode, ref, h, extra)
-                with sh.lock:
-                    sh.blocks += 1
-                    sh.rows_on_disk += len(rows)
-                    sh.t_on_disk = float(rows[-1, 0])
-                    sh.bytes = writer.position
-                sh.in_flight.release()
-            elif kind == "event":
-                _, tn, lvl, txt = item
-                events.append((tn, encode_log(tn, lvl, txt)))
-            elif kind == "metadata":
-                writer.add_metadata(item[1], item[2])
-            elif kind == "flush":
-                writer.write_chunk([(events_id, tn, data) for tn, data in events])
-                events.clear()
-                item[1].set()
-            elif kind == "close":
-                if sh.failure is None:
-                    writer.write_chunk([(events_id, tn, data) for tn, data in events])
-                    writer.add_metadata("run_end", item[1])
-                writer.finish()
+        for tag in ho.tags():
+            if tag == TAG_KERNEL:
+                item = ("block", ho.buffer[:int(ho.hs[HS_N])], ())
+            else:
+                item = sh.items.get_nowait()
+            if _write_item(sh, writer, encoder, chunk, events_id, item):
                 return
-        except BaseException as e:  # noqa: BLE001 - kept for the caller, who re-raises it
-            with sh.lock:
-                if sh.failure is None:
-                    sh.failure = e
-            if kind == "block" and sh.in_flight.locked():  # failed before its release
-                sh.in_flight.release()
+
+
+def _write_item(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
+                chunk: _ChunkBuilder, events_id: int, item: tuple) -> bool:
+    """Write one item; True once the file is finished (``close``)."""
+    kind = item[0]
+    cpu = time.thread_time()
+    ho = sh.handoff
+    try:
+        if sh.failure is not None and kind != "close":
             if kind == "flush":
                 item[1].set()
-            if kind == "close":
-                writer.close()
-                return
-        finally:
+            elif kind == "block":
+                ho.on_disk()  # dropped: the caller raises the failure
+            return False
+        if kind == "block":
+            _, rows, block_events = item
+            mode, ref, h = encoder.plan(rows)
+            extra = [(events_id, tn, encode_log(tn, lvl, txt))
+                     for tn, lvl, txt in block_events]
+            extra.extend((events_id, tn, data) for tn, data in sh.events)
+            sh.events.clear()
+            chunk.write(writer, encoder.state, rows, mode, ref, h, extra)
             with sh.lock:
-                sh.cpu_s += time.thread_time() - cpu
+                sh.blocks += 1
+                sh.rows_on_disk += len(rows)
+                sh.t_on_disk = float(rows[-1, 0])
                 sh.bytes = writer.position
+            ho.on_disk()
+        elif kind == "event":
+            _, tn, lvl, txt = item
+            sh.events.append((tn, encode_log(tn, lvl, txt)))
+        elif kind == "metadata":
+            writer.add_metadata(item[1], item[2])
+        elif kind == "flush":
+            writer.write_chunk([(events_id, tn, data) for tn, data in sh.events])
+            sh.events.clear()
+            item[1].set()
+        elif kind == "close":
+            if sh.failure is None:
+                writer.write_chunk([(events_id, tn, data) for tn, data in sh.events])
+                writer.add_metadata("run_end", item[1])
+            writer.finish()
+            return True
+    except BaseException as e:  # noqa: BLE001 - kept for the caller, who re-raises it
+        with sh.lock:
+            if sh.failure is None:
+                sh.failure = e
+        ho.stop_kernels()
+        if kind == "block" and ho.in_flight():  # failed before it was counted
+            ho.on_disk()
+        if kind == "flush":
+            item[1].set()
+        if kind == "close":
+            writer.close()
+            return True
+    finally:
+        with sh.lock:
+            sh.cpu_s += time.thread_time() - cpu
+            sh.bytes = writer.position
+    return False
 
 
 class _ChunkBuilder:

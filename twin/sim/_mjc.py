@@ -1,17 +1,11 @@
-"""MuJoCo's C API for compiled kernels: function addresses and a ``ccall`` intrinsic.
+"""MuJoCo's C API for compiled kernels: function addresses for ``twin._ccall.ccall``.
 
 A numba kernel cannot call the Python bindings, but it can call MuJoCo's C functions
-directly: ``ccall(address, (arg, ...))`` emits a plain C call through a function pointer
-given at run time.  Because the address is an argument, not a constant baked into the
-machine code, kernels that use it stay in numba's on-disk cache across processes (whose
-library addresses differ).  The addresses come from the same ``libmujoco`` that the Python
-bindings loaded (``dlopen`` of the same file returns the same handle), so the C functions
-act on the bindings' ``MjModel``/``MjData`` (``_address``) and share their global state.
-
-Arguments: integers (pointers as ``uint64``, e.g. ``array.ctypes.data`` or ``data._address``)
-and floats (double); every C prototype used here returns void or a value that is ignored.
-On x86-64 (System V) an ``int`` parameter is read from the low 32 bits of its register, so
-passing every integer as 64 bits is exact for the values used (ids, flags).
+directly through ``ccall`` (twin._ccall: a C call by an address given at run time, so the
+kernels stay in numba's on-disk cache).  The addresses come from the same ``libmujoco``
+that the Python bindings loaded (``dlopen`` of the same file returns the same handle), so
+the C functions act on the bindings' ``MjModel``/``MjData`` (``_address``) and share their
+global state.
 """
 
 from __future__ import annotations
@@ -31,6 +25,8 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic
+
+from twin._ccall import ccall, ccall_i64  # noqa: F401  (re-exported for the kernels)
 # isort: on
 
 __all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path", "cycles", "cycle_seconds",
@@ -38,60 +34,6 @@ __all__ = ["ccall", "MJ", "CLOCK_MONOTONIC", "library_path", "cycles", "cycle_se
 
 #: ``clock_gettime`` clock id (Linux <time.h>).
 CLOCK_MONOTONIC = 1
-
-
-def _call_codegen(argtys, returns_int):
-    """The codegen of a call by address with ``argtys`` (ints widened to 64 bits, floats to
-    doubles), returning void or a 64-bit integer."""
-    def codegen(context, builder, signature, llargs):
-        addr, tup = llargs
-        vals, lltys = [], []
-        for i, t in enumerate(argtys):
-            v = builder.extract_value(tup, i)
-            if isinstance(t, types.Float):
-                if t.bitwidth != 64:
-                    v = builder.fpext(v, ir.DoubleType())
-                lltys.append(ir.DoubleType())
-            else:
-                if t.bitwidth < 64:
-                    ext = builder.sext if t.signed else builder.zext
-                    v = ext(v, ir.IntType(64))
-                lltys.append(ir.IntType(64))
-            vals.append(v)
-        fnty = ir.FunctionType(ir.IntType(64) if returns_int else ir.VoidType(), lltys)
-        ret = builder.call(builder.inttoptr(addr, fnty.as_pointer()), vals)
-        return ret if returns_int else context.get_dummy_value()
-
-    return codegen
-
-
-def _scalar_args(fnaddr, args):
-    """The argument types of a call by address, or None if it cannot be made."""
-    if not isinstance(fnaddr, types.Integer) or not isinstance(args, types.BaseTuple):
-        return None
-    argtys = tuple(args)
-    if not all(isinstance(t, types.Integer | types.Float) for t in argtys):
-        return None
-    return argtys
-
-
-@intrinsic
-def ccall(typingctx, fnaddr, args):
-    """Call the C function at ``fnaddr`` (an integer) with the tuple ``args`` (ints, floats);
-    the return value, if any, is discarded."""
-    argtys = _scalar_args(fnaddr, args)
-    if argtys is None:
-        return None
-    return types.void(fnaddr, args), _call_codegen(argtys, False)
-
-
-@intrinsic
-def ccall_i64(typingctx, fnaddr, args):
-    """:func:`ccall` of a C function that returns a 64-bit integer, returned."""
-    argtys = _scalar_args(fnaddr, args)
-    if argtys is None:
-        return None
-    return types.int64(fnaddr, args), _call_codegen(argtys, True)
 
 
 @intrinsic
@@ -173,19 +115,7 @@ def read_cycles():
     return cycles()
 
 
-if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1: the same calls through ctypes
-
-    def ccall(fnaddr, args):  # noqa: F811
-        """Plain-Python ``ccall``: the C function at ``fnaddr`` called through ctypes."""
-        types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
-        fn = ctypes.CFUNCTYPE(None, *types_)(int(fnaddr))
-        fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
-
-    def ccall_i64(fnaddr, args):  # noqa: F811
-        """Plain-Python ``ccall_i64``."""
-        types_ = [ctypes.c_double if isinstance(a, float) else ctypes.c_uint64 for a in args]
-        fn = ctypes.CFUNCTYPE(ctypes.c_int64, *types_)(int(fnaddr))
-        return fn(*[float(a) if isinstance(a, float) else int(a) for a in args])
+if not twin._jit.JIT_ENABLED:  # NUMBA_DISABLE_JIT=1
 
     def cycles():  # noqa: F811
         """Plain-Python ``cycles``: ``perf_counter_ns`` (:func:`cycle_seconds` says 1e-9)."""

@@ -1,8 +1,8 @@
 """The compiled tick: sense -> control -> guard -> actuate -> record, between MuJoCo's
 ``mj_step1`` and ``mj_step2``, for whole blocks of ticks without returning to Python.
 
-:func:`run_block` runs ``n`` ticks.  Each tick is five functions with one job each, passing
-one record of the tick (``tk``: readings, commands, flags) from one to the next:
+:func:`run_blocks` runs ``n`` ticks, in blocks.  Each tick is five functions with one job
+each, passing one record of the tick (``tk``: readings, commands, flags) from one to the next:
 
 1. ``mj_step1`` brings positions, velocities and constraints up to date (time ``t``).
 2. :func:`sense`: what the real controllers read: master encoder counts, slave joint
@@ -49,6 +49,7 @@ from twin.hardware._kernels import (
 )
 from twin.kinematics._crs_kernels import crs_forward
 from twin.kinematics._mat3 import mat3_mul, mat3_mul_at, mat3_vec, mat3t_vec, mat_view, pose_copy
+from twin.log._kernels import hand_over
 from twin.log.ticks import TELEOP_LAYOUT as _L
 from twin.network._kernels import NS_AGE, NS_ARR, NS_DISS, NS_E, NS_FM, NS_FS, NS_XM, NS_XS
 from twin.network.sides import (
@@ -855,10 +856,41 @@ def scratch():
 
 
 @njit(nogil=True)  # the log's writer thread runs its Python parts meanwhile
-def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-              noise, rows, ev, flt, net):
-    """``n`` ticks from the current state; row k of ``rows`` and the events of the block in
-    ``ev`` (``ls[LS_EVENTS]`` of them).  Returns the number of ticks run."""
+def run_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+               noise, rows, ev, flt, net, ho):
+    """Up to ``n`` ticks from the current state, in blocks of ``bt`` (the last may be
+    shorter): row k of ``rows``, tick k of the operator's and the push's inputs.
+
+    After each block: if it made events (``ls[LS_EVENTS]`` of them in ``ev``, or dropped
+    some), the call ends there, so that Python turns them into text and logs them with
+    their block.  Else, with a logger's hand-over ``ho`` (``(buffer, hs, wake)`` of
+    ``RunLogger.kernel_handoff``; an empty buffer: none), the block goes to its writer
+    thread from here (``twin.log._kernels.hand_over``, the first ``buffer.shape[1]``
+    columns); a block it cannot take (the writer is still on the one before) also ends the
+    call, for Python to hand over.  Returns (ticks run, ticks handed over from here): the
+    rows between are the caller's to hand over."""
+    buf, hs, wake = ho
+    k0 = 0
+    handed = 0
+    while k0 < n:
+        m = min(bt, n - k0)
+        _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+               noise, rows, ev, flt, net)
+        k0 += m
+        if ls[LS_EVENTS] != 0.0 or ls[LS_DROPPED] != 0.0:
+            break
+        if buf.shape[0] > 0:
+            if not hand_over(rows[k0 - m:k0, :buf.shape[1]], buf, hs, wake):
+                break
+            handed = k0
+    return k0, handed
+
+
+@njit
+def _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+           noise, rows, ev, flt, net):
+    """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its scratch, tick record and events
+    start afresh (``ls[LS_EVENTS]`` then counts this block's)."""
     sc = scratch()
     tk = np.zeros(TK_SIZE)
     ls[LS_EVENTS] = 0.0
@@ -866,7 +898,7 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
     t = ls[LS_TIME]
     warn = mjb[10]
     every = int(lp[LP_COMMAND_EVERY])
-    for k in range(n):
+    for k in range(k0, k0 + m):
         ccall(fn[F_STEP1], (m_addr, d_addr))
         tick = int(ls[LS_TICK])
         t0 = _tick_clock(fn, lp, sc[20])  # the controller's time: sense .. drives
@@ -882,12 +914,11 @@ def run_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, p
         _mujoco_warnings(t, ls, warn, ev)
         ls[LS_TICK] = tick + 1
         ls[LS_TIME] = t
-    return n
 
 
 # -- one tick in two halves, for a controller called from Python between them -------------------
 # (twin.controllers.interface; TeleopLoop.begin_tick / end_tick).  The built-in path is
-# run_block above, unchanged; these run the same five steps with the same functions.
+# run_blocks above, unchanged; these run the same five steps with the same functions.
 # Slots of the exchange array ``xio`` (float64), what survives from one half to the other:
 XIO_T = 0  # 16: the master's pose estimate (4x4, row-major), logged by record
 XIO_T_CMD = 16  # 16: the slave's pose command in its base frame {0}
@@ -1046,8 +1077,8 @@ def ask_compiled(fn, lp, ls, tk, xio, wd, ev, kt, uf, ub, ts):
 @njit(nogil=True)
 def run_block_user(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
                    noise, rows, ev, flt, net, tk, xio, uf, ub):
-    """:func:`run_block` with the compiled controllers ``uf`` (see :func:`ask_compiled`)
-    called on each tick between its halves."""
+    """One block of :func:`run_blocks` with the compiled controllers ``uf`` (see
+    :func:`ask_compiled`) called on each tick between its halves."""
     ls[LS_EVENTS] = 0.0
     ls[LS_DROPPED] = 0.0
     ls[LS_USER_RAISES] = 0.0

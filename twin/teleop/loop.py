@@ -1,11 +1,14 @@
 """The coupled teleoperation loop: one process, physics and control at 1 kHz, one scene.
 
 :class:`TeleopLoop` builds the scene, the device models, the controllers and the operator,
-and runs them in blocks of ticks compiled as one kernel (:func:`twin.teleop.kernel.run_block`:
+and runs them in blocks of ticks compiled as one kernel (:func:`twin.teleop.kernel.run_blocks`:
 ``mj_step1`` -> sense -> control -> guard -> actuate -> record -> ``mj_step2`` per tick).
-Python runs once per block: it evaluates the operator's script (a ``time_only`` script 20
-blocks at a time) and the pushes for the block's times, draws the F/T noise, and turns the
-kernel's event codes into text.  With a
+Python runs once per call of up to ``RUN_TICKS`` ticks (20 blocks): it evaluates the
+operator's script (a ``time_only`` script 20 blocks at a time) and the pushes for the
+call's times, draws the F/T noise, and turns the kernel's event codes into text.  A
+``RunLogger`` given to :meth:`TeleopLoop.run` takes each block from the kernel itself
+(twin.log.handoff); a block with events ends the kernel's call, and Python logs it with
+them.  With a
 controller of the user's own for a side (``controllers=``; twin.controllers.interface),
 the loop runs tick by tick instead: the tick's two compiled halves (``kernel.tick_open``,
 ``kernel.tick_close``) with that controller called from Python between them.
@@ -75,6 +78,10 @@ SPEED_EVENT_TICKS = 20
 BLOCK_TICKS = 50
 NOISE_ROWS = 20 * BLOCK_TICKS  # F/T noise rows drawn at once
 AHEAD_BLOCKS = 20  # blocks of a time-only script evaluated at once (_ahead_inputs)
+#: Ticks of one :meth:`TeleopLoop.run` with the built-in controllers (20 blocks): the Python
+#: around a kernel's call, cold after it, cost 1.6 us a tick in calls of one block (78 us a
+#: call: entering and leaving the kernel, the inputs, the hand-over, the events).
+RUN_TICKS = AHEAD_BLOCKS * BLOCK_TICKS
 
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
 SLAVE_JOINT_NAMES = ["J1", "J2", "J3", "J4", "J5", "J6"]
@@ -277,7 +284,7 @@ class TeleopLoop:
         self._ls = np.zeros(K.LS_SIZE)
         self._ls[K.LS_TIME] = d.time
         d.warning.number[:] = 0  # the loop consumes MuJoCo's counters, tick by tick
-        self.rows = np.zeros((BLOCK_TICKS, TELEOP_LAYOUT.width))
+        self.rows = np.zeros((RUN_TICKS, TELEOP_LAYOUT.width))
         self._ev = np.zeros((4 * BLOCK_TICKS + 16, 4))
         self._noise = np.zeros((0, 6))
         self._noisy = bool(np.any(self.ft.noise_std > 0))
@@ -293,9 +300,10 @@ class TeleopLoop:
         lp[K.LP_DRIVE_MIN] = DRIVE_CHECK_MIN_A
         lp[K.LP_CLOCK_S] = cycle_seconds()  # the controller's time on the TSC, if invariant
         K.clock_since(self._fn, lp, 0.0)  # loaded now, not inside a tick's deadline
-        self._steps = np.full(BLOCK_TICKS, self.model.opt.timestep)
+        self._steps = np.full(RUN_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
+        self._no_handoff = (np.zeros((0, 1)), np.zeros(8), np.zeros(3, dtype=np.int64))
         self._ahead: tuple | None = None  # (ts, T, twist, active, script): time-only
         self._ahead_i = 0
         net = cfg.network
@@ -461,22 +469,55 @@ class TeleopLoop:
         self._refill_noise(n)
         return op, push
 
-    def run(self, n: int = BLOCK_TICKS) -> np.ndarray:
-        """Run ``n`` (<= BLOCK_TICKS) ticks; returns their rows (a view, valid until the next
-        call) and appends their events to ``self.events``."""
-        if not 0 < n <= BLOCK_TICKS:
-            raise ValueError(f"n: must be in 1..{BLOCK_TICKS} ticks, got {n}")
-        if self._compiled is not None:
-            return self._run_compiled(n)
+    @property
+    def run_ticks(self) -> int:
+        """The most ticks one :meth:`run` takes: ``RUN_TICKS`` with the built-in
+        controllers, ``BLOCK_TICKS`` with a controller of the user's own."""
+        return BLOCK_TICKS if self._users else RUN_TICKS
+
+    def run(self, n: int = BLOCK_TICKS, log=None) -> np.ndarray:
+        """Run ``n`` ticks (at most :attr:`run_ticks`) in blocks of ``BLOCK_TICKS``; returns
+        their rows (a view, valid until the next call).
+
+        Args:
+            n: ticks.
+            log: where each block goes with its events, in order, or None (the events are
+                then appended to ``self.events``): a ``twin.log.RunLogger`` takes the blocks
+                from the compiled kernel itself, one at a time as they are done
+                (``RunLogger.kernel_handoff``; the logger's guarantee stands: a killed run
+                loses at most two blocks); anything else with ``write_block(rows, events)``
+                (``twin.teleop.run.RowsSink``) is handed the blocks after the kernel's call.
+                The logged rows are the first ``log.layout.width`` columns of the loop's.
+        """
+        limit = self.run_ticks
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 0 < n <= limit:
+            raise ValueError(f"n: must be a whole number of ticks in 1..{limit}, got {n!r}")
         if self._users:
-            return self._run_ticks(n)
-        op, push = self._block_inputs(n)
-        K.run_block(n, self._fn, self._addr[0], self._addr[1], self._lp, self._ls, self._mjb,
-                    self._idx, self._dev, self._ctl, self._gsd, self._mgd, op, push,
-                    self.watchdog.kernel_state, self._noise, self.rows, self._ev, self._faults,
-                    self._net)
-        self._events_to_text()
-        self.controller_time.append(self.rows[:n, _TIMING].copy())
+            rows = self._run_compiled(n) if self._compiled is not None else self._run_ticks(n)
+            if log is not None:
+                log.write_block(rows[:, :_log_width(log)], self.pop_events())
+            return rows
+        width = _log_width(log) if log is not None else 0
+        ho = self._no_handoff
+        kernel_log = log is not None and hasattr(log, "kernel_handoff")
+        done = 0
+        while done < n:
+            if kernel_log:
+                ho = log.kernel_handoff()  # raises if it is closed or failed
+            op, push = self._block_inputs(n - done)
+            rows = self.rows[done:]
+            ran, handed = K.run_blocks(
+                n - done, BLOCK_TICKS, self._fn, self._addr[0], self._addr[1], self._lp,
+                self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd, op,
+                push, self.watchdog.kernel_state, self._noise, rows, self._ev, self._faults,
+                self._net, ho)
+            self._events_to_text()
+            self.controller_time.append(rows[:ran, _TIMING].copy())
+            if log is not None:  # the blocks the kernel did not hand over; events: the last's
+                for b0 in range(handed, ran, BLOCK_TICKS):
+                    b1 = min(b0 + BLOCK_TICKS, ran)
+                    log.write_block(rows[b0:b1, :width], self.pop_events() if b1 == ran else ())
+            done += ran
         return self.rows[:n]
 
     # -- a controller of the user's own: tick by tick, called from Python ---------------------
@@ -711,9 +752,10 @@ class TeleopLoop:
         self._ls[K.LS_EVENTS] = 0.0
         self._ls[K.LS_DROPPED] = 0.0
 
-    def step(self, n: int = BLOCK_TICKS) -> np.ndarray:
-        """``run(n)``: the entry point ``twin run`` drives (a test may wrap it)."""
-        return self.run(n)
+    def step(self, n: int = BLOCK_TICKS, log=None) -> np.ndarray:
+        """``run(n, log)``: the entry point ``twin run`` drives (a test may wrap it, and
+        may run fewer ticks than asked: the caller counts the rows returned)."""
+        return self.run(n, log)
 
     def tick(self) -> None:
         """One tick (a block of one)."""
@@ -775,6 +817,13 @@ class TeleopLoop:
 
 
 _TIMING = TELEOP_LAYOUT.column("/loop/timing", "controller_s")
+
+
+def _log_width(log) -> int:
+    """The columns of the loop's rows that ``log`` takes (its layout's width, a prefix of
+    the loop's; all of them if it has no layout)."""
+    layout = getattr(log, "layout", None)
+    return TELEOP_LAYOUT.width if layout is None else layout.width
 #: A user controller's tick that gave no command (``TeleopLoop.end_tick``).
 _FAILED = object()
 

@@ -142,18 +142,20 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 derived=derived, derived_every=DERIVED_EVERY) as log:
             done = 0
             while done < n:
-                k = min(BLOCK_TICKS, n - done)
+                # headless: calls of up to 20 blocks, each block handed to the log from the
+                # compiled kernel (TeleopLoop.run); live: a block at a time, paced
+                k = min(BLOCK_TICKS if session is not None else loop.run_ticks, n - done)
                 if session is not None:
                     session.wait(float(loop.data.time))  # the block's first tick
                 with signals_masked() if warm and done == 0 else nullcontext():
-                    rows = loop.step(k)
-                events = loop.pop_events()
-                log.write_block(rows[:, :logged], events)  # (a view: write_block copies)
-                meter.update(rows)
+                    rows = loop.step(k) if session is not None else loop.step(k, log)
                 if session is not None:
+                    events = loop.pop_events()
+                    log.write_block(rows[:, :logged], events)  # (a view: write_block copies)
                     session.done(rows, events)
-                done += k
-                if progress and done % 200 < k:
+                meter.update(rows)
+                done += len(rows)
+                if progress and done % 200 < len(rows):
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
     except (KeyboardInterrupt, SystemExit):  # Ctrl-C; SIGTERM (the logger's SystemExit)
         status = "interrupted"
