@@ -740,6 +740,107 @@ def test_at_most_one_block_is_in_flight(tmp_path, monkeypatch):
     assert read_run(tmp_path / "a.mcap").rows().shape == (500, L.width)
 
 
+def _handoff_rows(n=50, t0=0.0, width=8):
+    rows = np.random.default_rng(3).normal(size=(n, width))
+    rows[:, 0] = t0 + 1e-3 * np.arange(n)
+    return rows
+
+
+def test_a_kernel_hands_a_block_over_only_when_none_is_in_flight():
+    """``hand_over`` (the kernel's side of twin.log.handoff): a block goes over (copied,
+    counted, one byte on the pipe) only while nothing is in flight; once it is on disk the
+    next goes; a refusal changes nothing."""
+    from twin.log._kernels import hand_over
+    from twin.log.handoff import HS_HANDED, HS_N, HS_ROWS, HS_T_LAST, TAG_KERNEL, Handoff
+
+    ho = Handoff(8, 0.1)
+    try:
+        buf, hs, wake = ho.kernel_args()
+        a, b = _handoff_rows(), _handoff_rows(t0=0.05)
+        assert hand_over(a, buf, hs, wake)
+        assert os.read(ho.read_fd, 16) == bytes([TAG_KERNEL])
+        assert np.array_equal(bits(buf[:50]), bits(a))
+        assert (hs[HS_HANDED], hs[HS_N], hs[HS_ROWS], hs[HS_T_LAST]) == (1, 50, 50, a[-1, 0])
+        before = hs.copy()
+        assert not hand_over(b, buf, hs, wake)  # the first is in flight
+        assert np.array_equal(hs, before) and np.array_equal(bits(buf[:50]), bits(a))
+        ho.on_disk()
+        assert hand_over(b, buf, hs, wake)
+        assert (hs[HS_HANDED], hs[HS_ROWS], hs[HS_T_LAST]) == (2, 100, b[-1, 0])
+        assert os.read(ho.read_fd, 16) == bytes([TAG_KERNEL])
+    finally:
+        ho.close()
+
+
+@pytest.mark.parametrize("what", ["times", "width", "too long", "closed", "no wake-up"])
+def test_a_kernel_s_refused_block_leaves_the_hand_over_as_it_was(what):
+    """Rows Python's write_block would refuse (out of order, the wrong width, longer than
+    the buffer), a logger no longer open, and a wake-up byte that cannot be written (the
+    writer would never see the block): refused, the counters and the pipe untouched, so
+    that Python hands the rows over (and names the problem)."""
+    from twin.log._kernels import hand_over
+    from twin.log.handoff import HS_MAX_BLOCK, Handoff
+
+    ho = Handoff(8, 0.1)
+    try:
+        buf, hs, wake = ho.kernel_args()
+        assert hand_over(_handoff_rows(), buf, hs, wake)
+        os.read(ho.read_fd, 16)
+        ho.on_disk()
+        rows = _handoff_rows(t0=0.05)
+        if what == "times":
+            rows[:, 0] -= 0.01  # before the last block's end
+        elif what == "width":
+            rows = _handoff_rows(t0=0.05, width=9)
+        elif what == "too long":
+            rows = _handoff_rows(n=101, t0=0.05)
+            hs[HS_MAX_BLOCK] = 1.0  # not what refuses it
+        elif what == "closed":
+            ho.stop_kernels()
+        else:
+            wake[0] = -1  # write(2) fails (EBADF)
+        before = hs.copy()
+        assert not hand_over(rows, buf, hs, wake)
+        assert np.array_equal(hs, before)
+        os.set_blocking(ho.read_fd, False)
+        with pytest.raises(BlockingIOError):
+            os.read(ho.read_fd, 16)
+    finally:
+        ho.close()
+
+
+def test_python_hand_overs_wait_for_a_kernel_s_block_on_disk(tmp_path, monkeypatch):
+    """A block from a kernel and then blocks from Python: each Python hand-over waits until
+    the block before, the kernel's included, is on disk; the log has them in order."""
+    import threading
+
+    from twin.log import writer as W
+    from twin.log._kernels import hand_over
+
+    real = W._ChunkBuilder.write
+    go = threading.Semaphore(0)
+
+    def held(self, *args):
+        go.acquire()
+        real(self, *args)
+
+    monkeypatch.setattr(W._ChunkBuilder, "write", held)
+    rows = golden_rows("idle")[:150]
+    with RunLogger(tmp_path / "a.mcap") as log:
+        assert hand_over(rows[:50], *log.kernel_handoff())
+        assert not hand_over(rows[50:100], *log.kernel_handoff())  # one in flight
+        behind = []
+        for s in (50, 100):
+            go.release()
+            log.write_block(rows[s:s + 50])
+            behind.append(log.rows - log.writer_stats()["rows_on_disk"])
+        go.release()
+    assert behind == [50, 50]
+    assert np.array_equal(bits(read_run(tmp_path / "a.mcap").rows()), bits(rows))
+    with pytest.raises(RuntimeError, match="closed"):
+        log.kernel_handoff()
+
+
 # ---------------------------------------------------------------------- interrupted runs
 
 

@@ -37,8 +37,9 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -108,6 +109,16 @@ _CODES = {"encoder-nan": K.FAULT_ENCODER_NAN, "encoder-stuck": K.FAULT_ENCODER_S
 FAULT_KINDS = {name: (_CODES[name], chan) for name, chan in _TAKES_CHANNEL.items()}
 _KIND_NAMES = {code: name for name, (code, _) in FAULT_KINDS.items()}
 
+
+
+class BlockSink(Protocol):
+    """Where :meth:`TeleopLoop.run` hands its blocks of rows: a ``twin.log.RunLogger`` (which
+    also takes them from the compiled kernel, ``kernel_handoff``), a
+    ``twin.teleop.run.RowsSink``, or anything with this method (and, optionally, a
+    ``layout`` whose width is the columns it takes)."""
+
+    def write_block(self, rows: np.ndarray,
+                    events: Sequence[tuple[float, str, str]] = ()) -> None: ...
 
 
 @dataclass
@@ -475,7 +486,7 @@ class TeleopLoop:
         controllers, ``BLOCK_TICKS`` with a controller of the user's own."""
         return BLOCK_TICKS if self._users else RUN_TICKS
 
-    def run(self, n: int = BLOCK_TICKS, log=None) -> np.ndarray:
+    def run(self, n: int = BLOCK_TICKS, log: BlockSink | None = None) -> np.ndarray:
         """Run ``n`` ticks (at most :attr:`run_ticks`) in blocks of ``BLOCK_TICKS``; returns
         their rows (a view, valid until the next call).
 
@@ -752,7 +763,7 @@ class TeleopLoop:
         self._ls[K.LS_EVENTS] = 0.0
         self._ls[K.LS_DROPPED] = 0.0
 
-    def step(self, n: int = BLOCK_TICKS, log=None) -> np.ndarray:
+    def step(self, n: int = BLOCK_TICKS, log: BlockSink | None = None) -> np.ndarray:
         """``run(n, log)``: the entry point ``twin run`` drives (a test may wrap it, and
         may run fewer ticks than asked: the caller counts the rows returned)."""
         return self.run(n, log)
