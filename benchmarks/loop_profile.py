@@ -1,9 +1,10 @@
 """Where a tick of the compiled loop goes (a benchmark, not a test: it prints).
 
-Runs the free-motion loop's tick as ``twin.teleop.kernel.run_block`` does, with the wall
-clock read between the steps (``mj_step1``, sense, control, guard, actuate, record,
-``mj_step2``), and the rest of ``TeleopLoop.run`` (Python once per block: the script, the
-noise, the events, the kernel call) as the remainder; beside them, the bare ``mj_step`` of
+Runs the free-motion loop's tick as ``twin.teleop.kernel.run_blocks`` does (calls of 20
+blocks, as ``twin run``, without a log), with the wall clock read between the steps
+(``mj_step1``, sense, control, guard, actuate, record, ``mj_step2``), and the rest of
+``TeleopLoop.run`` (Python once per call: the script, the noise, the events, the kernel
+call; the blocks' scratch) as the remainder; beside them, the bare ``mj_step`` of
 the same scene from Python.  The clock is the loop's tick clock (the TSC where it is
 invariant: a few ns a read, 8 a tick; else clock_gettime, ~40 ns alone, more in the loop).
 
@@ -23,23 +24,40 @@ from twin import scenarios
 from twin._jit import njit
 from twin.sim._mjc import F_STEP1, F_STEP2, ccall
 from twin.sim.scene import Scene
-from twin.teleop.loop import BLOCK_TICKS, TeleopLoop
+from twin.teleop.loop import BLOCK_TICKS, RUN_TICKS, TeleopLoop
 
 STEPS = ("mj_step1", "sense", "control", "guard", "actuate", "record", "mj_step2")
 
 
 @njit(cache=False)
-def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+def _timed_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push,
+                  wd, noise, rows, ev, flt, net, ho, acc):
+    """run_blocks' sequence (no log) with the tick clock between the steps (acc: seconds
+    per step)."""
+    k0 = 0
+    while k0 < n:
+        m = min(bt, n - k0)
+        _timed_block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push,
+                     wd, noise, rows, ev, flt, net, acc)
+        k0 += m
+        if ls[K.LS_EVENTS] != 0.0 or ls[K.LS_DROPPED] != 0.0:
+            break
+    return k0, 0
+
+
+@njit(cache=False)
+def _timed_block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
                  noise, rows, ev, flt, net, acc):
-    """run_block's sequence with the tick clock (the TSC where invariant: a few ns a read)
-    between the steps (acc: seconds per step)."""
+    """One block of ``kernel._block`` with the tick clock (the TSC where invariant: a few ns
+    a read) between the steps."""
     sc = K.scratch()
     tk = np.zeros(K.TK_SIZE)
     ls[K.LS_EVENTS] = 0.0
+    ls[K.LS_DROPPED] = 0.0
     t = ls[K.LS_TIME]
     every = int(lp[K.LP_COMMAND_EVERY])
     ts = sc[20]
-    for k in range(n):
+    for k in range(k0, k0 + m):
         c0 = K._tick_clock(fn, lp, ts)
         ccall(fn[F_STEP1], (m_addr, d_addr))
         c1 = K._tick_clock(fn, lp, ts)
@@ -66,27 +84,27 @@ def _timed_block(n, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op
         for i, (a, b) in enumerate(((c0, c1), (c1, c2), (c2, c3), (c3, c4), (c4, c5), (c5, c6),
                                     (c6, c7))):
             acc[i] += (b - a) * unit
-    return n
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--blocks", type=int, default=100, help="50-tick blocks to time")
     args = ap.parse_args()
-    p = scenarios.parameters("free-motion", duration=args.blocks * BLOCK_TICKS * 1e-3 + 1.0)
+    n = -(-args.blocks * BLOCK_TICKS // RUN_TICKS) * RUN_TICKS  # whole calls
+    p = scenarios.parameters("free-motion", duration=n * 1e-3 + 1.0)
     cfg, script, push = scenarios.get("free-motion").build(p)
     loop = TeleopLoop(cfg, script, push)
     acc = np.zeros(len(STEPS))
-    real = K.run_block
-    K.run_block = lambda *a: _timed_block(*a, acc)
-    loop.run(BLOCK_TICKS)  # compiles the timed copy
+    real = K.run_blocks
+    K.run_blocks = lambda *a: _timed_blocks(*a, acc)
+    loop.run(RUN_TICKS)  # compiles the timed copy
     acc[:] = 0.0
     t0 = time.perf_counter()
-    for _ in range(args.blocks):
-        loop.run(BLOCK_TICKS)
+    done = 0
+    while done < n:
+        done += len(loop.run(RUN_TICKS))
     wall = time.perf_counter() - t0
-    K.run_block = real
-    n = args.blocks * BLOCK_TICKS
+    K.run_blocks = real
     scene = Scene.load(hand_mass=0.3)
     m, d = scene.model, scene.data
     mujoco.mj_forward(m, d)
@@ -102,7 +120,8 @@ def main() -> None:
         print(f"  {name:<10} {a / n * 1e6:7.2f} us  {100 * a / wall:5.1f} %")
     rest = wall - acc.sum()
     print(f"  {'python':<10} {rest / n * 1e6:7.2f} us  {100 * rest / wall:5.1f} %  "
-          "(once per block: script, noise, events, the kernel call; and the clock reads)")
+          "(once per call of 20 blocks: script, noise, events, the kernel call; the "
+          "blocks' scratch; the clock reads)")
 
 
 if __name__ == "__main__":

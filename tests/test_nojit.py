@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import scenarios
+from twin.log import read_run
 from twin.log.ticks import TELEOP_LAYOUT
 from twin.teleop.loop import TeleopLoop
 
@@ -21,8 +22,10 @@ from twin import scenarios
 from twin.teleop.loop import TeleopLoop
 name, sets, duration = {case!r}
 cfg, script, push = scenarios.get(name).build(scenarios.parameters(name, sets, duration))
+from twin.log import RunLogger
 loop = TeleopLoop(cfg, script, push)
-np.save(sys.argv[1], np.concatenate([loop.run(50).copy() for _ in range(4)]))
+with RunLogger(sys.argv[1] + ".mcap") as log:  # its blocks handed over from the kernel
+    np.save(sys.argv[1], loop.run(200, log))
 """
 
 
@@ -31,6 +34,8 @@ def _env():
 
 
 def test_the_loop_without_jit_gives_the_same_rows(tmp_path):
+    """Four blocks in one call, each handed to the log by the kernel's code run as Python
+    (twin._ccall's ctypes calls): the rows and the log of the compiled loop."""
     out = tmp_path / "rows.npy"
     subprocess.run([sys.executable, "-c", _SCRIPT.format(case=CASE), str(out)], check=True,
                    env=_env(), cwd=ROOT)
@@ -41,6 +46,7 @@ def test_the_loop_without_jit_gives_the_same_rows(tmp_path):
     timing = TELEOP_LAYOUT.column("/loop/timing", "controller_s")  # wall clock: differs
     keep = np.arange(TELEOP_LAYOUT.width) != timing
     np.testing.assert_array_equal(np.load(out)[:, keep], rows[:, keep])
+    np.testing.assert_array_equal(read_run(str(out) + ".mcap").rows()[:, keep], rows[:, keep])
 
 
 def test_kernel_unit_tests_pass_without_jit():

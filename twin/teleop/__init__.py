@@ -3,9 +3,11 @@ the safety layer and ``twin run`` (run).  Imports MuJoCo."""
 
 from .loop import (
     BLOCK_TICKS,
+    RUN_TICKS,
     SLAVE_COUNTS_PER_REV,
     SPEED_EVENT_TICKS,
     TF_FRAMES,
+    BlockSink,
     LoopConfig,
     Push,
     TeleopLoop,
@@ -15,7 +17,8 @@ from .run import RowsSink, run_scenario
 from .safety import Watchdog, watchdog_check
 
 __all__ = [
-    "BLOCK_TICKS", "LoopConfig", "Push", "RowsSink", "SLAVE_COUNTS_PER_REV",
+    "BLOCK_TICKS", "BlockSink", "LoopConfig", "Push", "RUN_TICKS", "RowsSink",
+    "SLAVE_COUNTS_PER_REV",
     "SPEED_EVENT_TICKS", "TF_FRAMES", "TeleopLoop", "Watchdog", "run_scenario",
     "static_frames", "watchdog_check",
 ]

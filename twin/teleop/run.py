@@ -106,7 +106,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     # the kernels' first loads go through LLVM callbacks that drop a KeyboardInterrupt (see
     # twin._jit): the loop's construction keeps a dropped one and raises it after (a mask
     # would hold a Ctrl-C for minutes where the cache is only partly warm: another process
-    # compiling into it); the first block, once run_block is cached, is held back by the
+    # compiling into it); the first call, once run_blocks is cached, is held back by the
     # mask (the log's writer thread keeps both signals blocked, so the main thread's mask
     # holds them; a live view's server thread does not, and there it narrows the window)
     warm = cache_is_warm()
