@@ -136,6 +136,59 @@ def test_a_writer_failure_stops_the_kernel_s_hand_overs_and_reaches_the_caller(t
         log.close()
 
 
+def test_a_writer_thread_whose_wake_ups_fail_ends_the_run_with_its_error(tmp_path,
+                                                                         monkeypatch):
+    """The writer's wait on the pipe fails (the protocol broke): its failure reaches the
+    caller, the kernel stops handing over, nothing hangs, and the file is finished with
+    every block written before."""
+    from twin.log.handoff import Handoff
+
+    real, calls = Handoff.tags, []
+
+    def tags(self):
+        calls.append(1)
+        if len(calls) == 4:
+            raise OSError(9, "Bad file descriptor")
+        return real(self)
+
+    monkeypatch.setattr(Handoff, "tags", tags)
+    loop, n = _loop("free-motion", 3.0)
+    log = RunLogger(tmp_path / "a.mcap", layout=IDEAL_LAYOUT)
+    hs = log.kernel_handoff()[1]
+    with pytest.raises(RuntimeError, match="Bad file descriptor"):
+        _run_logged(loop, n, log)
+    assert hs[HS_OPEN] == 0.0
+    with pytest.raises(RuntimeError, match="Bad file descriptor"):
+        log.close()
+    run = read_run(tmp_path / "a.mcap")
+    assert run.complete and len(run.rows()) == 3 * BLOCK_TICKS
+
+
+def test_ctrl_c_in_twin_run_finishes_the_log_within_two_blocks_of_the_ticks_run(tmp_path):
+    """A real SIGINT while ``twin run`` runs headless (its blocks handed over from the
+    kernel): exit 130, the log finished and saying interrupted, at most two blocks short
+    of the ticks the summary counts."""
+    import json
+
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "free-motion", "--duration",
+                          "600", "--quiet", "--out", str(out)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "free-motion.mcap").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # running
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    summary = json.loads((out / "free-motion.summary.json").read_text())
+    run = read_run(out / "free-motion.mcap")
+    assert run.complete and run.status == summary["status"] == "interrupted"
+    rows = len(run.rows())
+    assert rows == run.metadata["run_end"]["rows"] and rows > 1000
+    assert 0 <= summary["ticks"] - rows <= 2 * BLOCK_TICKS
+
+
 def test_a_closed_logger_is_refused_before_a_tick_runs(tmp_path):
     loop, _ = _loop("idle", 1.0)
     log = RunLogger(tmp_path / "a.mcap", layout=IDEAL_LAYOUT)
@@ -187,6 +240,6 @@ def test_a_killed_run_loses_at_most_two_blocks_of_the_kernel_s(tmp_path, after):
     ran = int(mark.read_text())
     rows = read_run(path).rows()
     assert ran > 1000 and len(rows) % BLOCK_TICKS == 0
-    assert ran - 2 * BLOCK_TICKS <= len(rows) <= ran + BLOCK_TICKS
+    assert len(rows) >= ran - 2 * BLOCK_TICKS  # (the loop runs on while the mark is written)
     want, _ = _python_rows("free-motion", 60.0, len(rows))
     assert np.array_equal(_bits(rows), _bits(want))

@@ -13,7 +13,9 @@ Shared state, the float64 array :attr:`Handoff.hs` (whole numbers are exact in i
   written (or dropped, after a failure).  A hand-over needs the two equal.  The kernel
   reads ``HS_ON_DISK`` and writes ``HS_HANDED`` as atomic acquire/release accesses
   (twin._ccall), after the buffer and before the wake-up, so the writer that is woken
-  reads the whole block.
+  reads the whole block.  The Python side's plain numpy accesses are ordered by the GIL
+  and, against the kernel's, by x86-64's total store order (the platform the ``ccall``
+  calling convention already assumes).
 * ``HS_ROWS``, ``HS_T_LAST``: rows handed over and the time of the last (a block starts at
   or after it).
 * ``HS_N``: rows of the kernel's block in the buffer.
@@ -63,10 +65,10 @@ class Handoff:
         self.hs[HS_MAX_BLOCK] = max_block
         self.buffer = np.empty((100, width))
         self._tag = np.array([TAG_KERNEL], dtype=np.uint8)  # the byte a kernel writes
-        self.read_fd, self.write_fd = os.pipe()
+        write = libc_address("write")
+        self.read_fd, self.write_fd = os.pipe()  # last: nothing after it can fail
         #: ``write(fd, &tag, 1)`` for a kernel: the descriptor, the byte, libc's ``write``
-        self.wake = np.array([self.write_fd, self._tag.ctypes.data, libc_address("write")],
-                             dtype=np.int64)
+        self.wake = np.array([self.write_fd, self._tag.ctypes.data, write], dtype=np.int64)
         self.hs[HS_OPEN] = 1.0
 
     def kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -95,17 +97,6 @@ class Handoff:
                     return False
                 check = time.monotonic() + 0.05
         return True
-
-    def handed(self, rows: np.ndarray) -> None:
-        """Python's block ``rows`` (in the buffer) is handed over: the counters."""
-        hs = self.hs
-        hs[HS_T_LAST] = rows[len(rows) - 1, 0]
-        hs[HS_ROWS] += len(rows)
-        hs[HS_HANDED] += 1.0
-
-    def post(self) -> None:
-        """Wake the writer for the next item of the queue."""
-        os.write(self.write_fd, b"q")
 
     def tags(self) -> bytes:
         """The writer thread's wait: the tags of the items handed over since the last

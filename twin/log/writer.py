@@ -44,7 +44,7 @@ from twin._signals import signals_masked
 from . import codec
 from .fox import SCHEMAS, FoxgloveTopics, encode_log
 from .fox import published_rows as fox_published
-from .handoff import HS_N, HS_ROWS, HS_T_LAST, TAG_KERNEL, Handoff
+from .handoff import HS_HANDED, HS_N, HS_ROWS, HS_T_LAST, TAG_KERNEL, Handoff
 from .mcapfile import McapWriter
 from .schemas import (
     EVENTS_TOPIC,
@@ -297,11 +297,12 @@ class RunLogger:
         except BaseException as e:
             _end_unstarted(writer, e)
             raise
-        self._handoff = self._shared.handoff = Handoff(layout.width, self._max_block)
-        self._thread = threading.Thread(
-            target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
-            args=(self._shared, writer, encoder, chunk, events_id))
+        self._handoff: Handoff | None = None
         try:
+            self._handoff = self._shared.handoff = Handoff(layout.width, self._max_block)
+            self._thread = threading.Thread(
+                target=_writer_thread, name=f"twin.log writer {self.path.name}", daemon=True,
+                args=(self._shared, writer, encoder, chunk, events_id))
             # Started with Ctrl-C and SIGTERM blocked, the thread keeps them blocked: the
             # process's signals go to the loop's thread (whose mask can then hold them,
             # twin.teleop.run), and one arriving meanwhile is taken on the way out, when
@@ -312,7 +313,8 @@ class RunLogger:
         except BaseException as e:
             if self._closed:  # the thread did not start: the file is still ours
                 _end_unstarted(writer, e)
-                self._handoff.close()
+                if self._handoff is not None:
+                    self._handoff.close()
             else:
                 self.close(*_ending(e))
             raise
@@ -385,9 +387,7 @@ class RunLogger:
             block = ho.buffer_for(n)
             if not self._take(rows, block, self.t_last, self._max_block):
                 raise LogValidationError(self._time_problem(rows[:, 0]))
-            sh.items.put(("block", block, ev))
-            ho.handed(block)
-            ho.post()  # the writer counts it on disk once it is
+            _hand(sh, ("block", block, ev), block)  # the writer counts it on disk once it is
         finally:
             self._critical = False
             # a signal deferred meanwhile wins over an error of the block (run_end then says
@@ -438,8 +438,7 @@ class RunLogger:
         self._critical = True
         try:
             self._check_failure()
-            sh.items.put(item)
-            sh.handoff.post()
+            _hand(sh, item)
         finally:
             self._critical = False
             if self._pending_signal is not None:  # as in write_block: the signal wins
@@ -476,16 +475,16 @@ class RunLogger:
             items.append(("close", run_end))
             sh.handoff.stop_kernels()
             for item in items:
-                sh.items.put(item)
-                sh.handoff.post()
+                _hand(sh, item)
             self._closed = True
             self.status = status
             while self._thread.is_alive():
                 self._thread.join(0.1)
-            sh.handoff.close()
         finally:
             self._closing = False
             self._closed = True
+            if not self._thread.is_alive():  # else its descriptors go with the process
+                sh.handoff.close()
             self._pending_signal = None  # the file is finished: a deferred Ctrl-C is dropped
         self._check_failure()
 
@@ -522,6 +521,9 @@ class RunLogger:
         it failed."""
         if self._closed:
             raise RuntimeError(f"RunLogger({str(self.path)!r}) is closed")
+        if self._raised is not None:  # a dropped signal (see write_block), raised again now
+            signum, self._raised = self._raised, None
+            self._raise_signal(signum)
         self._check_failure()
         return self._handoff.kernel_args()
 
@@ -578,6 +580,22 @@ class RunLogger:
 # ---------------------------------------------------------------------- the writer thread
 
 
+def _hand(sh: _Shared, item: tuple, block: np.ndarray | None = None) -> None:
+    """Queue ``item`` (a block in the buffer: ``block``, which is counted) and wake the
+    writer for it.  Every step after the queueing runs in a ``finally``, as plain C calls
+    (no Python call in between, where a signal's handler could raise): an item without its
+    byte, or a block without its count, would leave the writer waiting for ever."""
+    ho = sh.handoff
+    try:
+        sh.items.put(item)
+    finally:
+        if block is not None:
+            ho.hs[HS_T_LAST] = block[len(block) - 1, 0]
+            ho.hs[HS_ROWS] += len(block)
+            ho.hs[HS_HANDED] += 1.0
+        os.write(ho.write_fd, b"q")
+
+
 def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int],
              rate: float, search_every: int) -> None:
     """Run the writer's kernels once on two rows, on the caller's thread before the run: numba
@@ -605,14 +623,27 @@ def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
     in the buffer, or the queue's next item) and write them; on a failure keep only trying
     to finish the file (the caller sees the failure at its next call)."""
     ho = sh.handoff
-    while True:
-        for tag in ho.tags():
-            if tag == TAG_KERNEL:
-                item = ("block", ho.buffer[:int(ho.hs[HS_N])], ())
-            else:
-                item = sh.items.get_nowait()
-            if _write_item(sh, writer, encoder, chunk, events_id, item):
-                return
+    try:
+        while True:
+            tags = ho.tags()
+            if not tags:
+                raise RuntimeError("the hand-over pipe was closed under the writer thread")
+            for tag in tags:
+                if tag == TAG_KERNEL:
+                    item = ("block", ho.buffer[:int(ho.hs[HS_N])], ())
+                else:
+                    item = sh.items.get_nowait()
+                if _write_item(sh, writer, encoder, chunk, events_id, item):
+                    return
+    except BaseException as e:  # noqa: BLE001 - the protocol broke: finish what is on disk
+        with sh.lock:
+            if sh.failure is None:
+                sh.failure = e
+        ho.stop_kernels()
+        try:
+            writer.finish()
+        except BaseException:  # noqa: BLE001 - the failure above is what the caller sees
+            writer.close()
 
 
 def _write_item(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,

@@ -870,12 +870,16 @@ def run_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
     call, for Python to hand over.  Returns (ticks run, ticks handed over from here): the
     rows between are the caller's to hand over."""
     buf, hs, wake = ho
+    # one scratch and tick record for the call: of their state only control's memo outlives
+    # a tick, and it is exact (the same bits as without it)
+    sc = scratch()
+    tk = np.zeros(TK_SIZE)
     k0 = 0
     handed = 0
     while k0 < n:
         m = min(bt, n - k0)
-        _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-               noise, rows, ev, flt, net)
+        _block(k0, m, sc, tk, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op,
+               push, wd, noise, rows, ev, flt, net)
         k0 += m
         if ls[LS_EVENTS] != 0.0 or ls[LS_DROPPED] != 0.0:
             break
@@ -887,12 +891,10 @@ def run_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
 
 
 @njit
-def _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
-           noise, rows, ev, flt, net):
-    """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its scratch, tick record and events
-    start afresh (``ls[LS_EVENTS]`` then counts this block's)."""
-    sc = scratch()
-    tk = np.zeros(TK_SIZE)
+def _block(k0, m, sc, tk, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push,
+           wd, noise, rows, ev, flt, net):
+    """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its events start afresh
+    (``ls[LS_EVENTS]`` then counts this block's)."""
     ls[LS_EVENTS] = 0.0
     ls[LS_DROPPED] = 0.0
     t = ls[LS_TIME]

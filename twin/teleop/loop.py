@@ -125,7 +125,9 @@ class BlockSink(Protocol):
 class Push:
     """An external force on the slave's tool point (world = slave base frame), e.g. a hand
     pressing on the tool beyond the F/T sensor: ``force(t) -> (3,)`` in N; ``batch(ts) ->
-    (n, 3)``, if given, evaluates a block of times at once."""
+    (n, 3)``, if given, evaluates a block of times at once.  A function of the time alone:
+    the loop evaluates it for up to a call's 20 blocks at once (and again for the times
+    after a call that ended early)."""
 
     force: Callable[[float], np.ndarray]
     batch: Callable[[np.ndarray], np.ndarray] | None = None
@@ -499,6 +501,11 @@ class TeleopLoop:
                 loses at most two blocks); anything else with ``write_block(rows, events)``
                 (``twin.teleop.run.RowsSink``) is handed the blocks after the kernel's call.
                 The logged rows are the first ``log.layout.width`` columns of the loop's.
+                Events already in ``self.events`` go with the first block Python hands
+                over.  One thread drives the loop and its log.
+
+        With a script that is not ``time_only`` (evaluated once per block, as it may keep
+        state), each kernel call runs one block.
         """
         limit = self.run_ticks
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 0 < n <= limit:
@@ -511,19 +518,26 @@ class TeleopLoop:
         width = _log_width(log) if log is not None else 0
         ho = self._no_handoff
         kernel_log = log is not None and hasattr(log, "kernel_handoff")
+        # a script that is not time-only is evaluated a block at a time, as it always was
+        whole = self.operator is None or getattr(self.script, "time_only", False) is True
         done = 0
         while done < n:
             if kernel_log:
                 ho = log.kernel_handoff()  # raises if it is closed or failed
-            op, push = self._block_inputs(n - done)
+            k = n - done if whole else min(BLOCK_TICKS, n - done)
+            op, push = self._block_inputs(k)
             rows = self.rows[done:]
-            ran, handed = K.run_blocks(
-                n - done, BLOCK_TICKS, self._fn, self._addr[0], self._addr[1], self._lp,
-                self._ls, self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd, op,
-                push, self.watchdog.kernel_state, self._noise, rows, self._ev, self._faults,
-                self._net, ho)
+            tick0 = self._ls[K.LS_TICK]
+            try:
+                ran, handed = K.run_blocks(
+                    k, BLOCK_TICKS, self._fn, self._addr[0], self._addr[1], self._lp, self._ls,
+                    self._mjb, self._idx, self._dev, self._ctl, self._gsd, self._mgd, op, push,
+                    self.watchdog.kernel_state, self._noise, rows, self._ev, self._faults,
+                    self._net, ho)
+            finally:  # also when a signal's exception comes as the kernel returns
+                self.controller_time.append(
+                    rows[:int(self._ls[K.LS_TICK] - tick0), _TIMING].copy())
             self._events_to_text()
-            self.controller_time.append(rows[:ran, _TIMING].copy())
             if log is not None:  # the blocks the kernel did not hand over; events: the last's
                 for b0 in range(handed, ran, BLOCK_TICKS):
                     b1 = min(b0 + BLOCK_TICKS, ran)

@@ -147,15 +147,19 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 k = min(BLOCK_TICKS if session is not None else loop.run_ticks, n - done)
                 if session is not None:
                     session.wait(float(loop.data.time))  # the block's first tick
-                with signals_masked() if warm and done == 0 else nullcontext():
-                    rows = loop.step(k) if session is not None else loop.step(k, log)
+                tick0 = loop.tick_index
+                try:
+                    with signals_masked() if warm and done == 0 else nullcontext():
+                        rows = loop.step(k) if session is not None else loop.step(k, log)
+                finally:  # the summary's measures: every tick run, also of an interrupted call
+                    ran = loop.tick_index - tick0
+                    meter.update(loop.rows[:ran])
                 if session is not None:
                     events = loop.pop_events()
                     log.write_block(rows[:, :logged], events)  # (a view: write_block copies)
                     session.done(rows, events)
-                meter.update(rows)
-                done += len(rows)
-                if progress and done % 200 < len(rows):
+                done += ran
+                if progress and done % 200 < ran:
                     _progress(loop.data.time, cfg.duration, start, sys.stderr)
     except (KeyboardInterrupt, SystemExit):  # Ctrl-C; SIGTERM (the logger's SystemExit)
         status = "interrupted"
