@@ -7,7 +7,6 @@ from .loop import (
     SLAVE_COUNTS_PER_REV,
     SPEED_EVENT_TICKS,
     TF_FRAMES,
-    BlockSink,
     LoopConfig,
     Push,
     TeleopLoop,
@@ -17,8 +16,7 @@ from .run import RowsSink, run_scenario
 from .safety import Watchdog, watchdog_check
 
 __all__ = [
-    "BLOCK_TICKS", "BlockSink", "LoopConfig", "Push", "RUN_TICKS", "RowsSink",
-    "SLAVE_COUNTS_PER_REV",
+    "BLOCK_TICKS", "LoopConfig", "Push", "RUN_TICKS", "RowsSink", "SLAVE_COUNTS_PER_REV",
     "SPEED_EVENT_TICKS", "TF_FRAMES", "TeleopLoop", "Watchdog", "run_scenario",
     "static_frames", "watchdog_check",
 ]
