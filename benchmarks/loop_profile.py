@@ -4,8 +4,8 @@ Runs the free-motion loop's tick as ``twin.teleop.kernel.run_blocks`` does (call
 blocks, as ``twin run``, without a log), with the wall clock read between the steps
 (``mj_step1``, sense, control, guard, actuate, record, ``mj_step2``), and the rest of
 ``TeleopLoop.run`` (Python once per call: the script, the noise, the events, the kernel
-call; the blocks' scratch) as the remainder; beside them, the bare ``mj_step`` of
-the same scene from Python.  The clock is the loop's tick clock (the TSC where it is
+call; per tick, the clock reads and their sums) as the remainder; beside them, the bare
+``mj_step`` of the same scene from Python.  The clock is the loop's tick clock (the TSC where it is
 invariant: a few ns a read, 8 a tick; else clock_gettime, ~40 ns alone, more in the loop).
 
     python benchmarks/loop_profile.py [--blocks N]
@@ -120,8 +120,8 @@ def main() -> None:
         print(f"  {name:<10} {a / n * 1e6:7.2f} us  {100 * a / wall:5.1f} %")
     rest = wall - acc.sum()
     print(f"  {'python':<10} {rest / n * 1e6:7.2f} us  {100 * rest / wall:5.1f} %  "
-          "(once per call of 20 blocks: script, noise, events, the kernel call; the "
-          "blocks' scratch; the clock reads)")
+          "(once per call of 20 blocks: script, noise, events, the kernel call; per "
+          "tick: the clock reads and their sums)")
 
 
 if __name__ == "__main__":

@@ -870,16 +870,12 @@ def run_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
     call, for Python to hand over.  Returns (ticks run, ticks handed over from here): the
     rows between are the caller's to hand over."""
     buf, hs, wake = ho
-    # one scratch and tick record for the call: of their state only control's memo outlives
-    # a tick, and it is exact (the same bits as without it)
-    sc = scratch()
-    tk = np.zeros(TK_SIZE)
     k0 = 0
     handed = 0
     while k0 < n:
         m = min(bt, n - k0)
-        _block(k0, m, sc, tk, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op,
-               push, wd, noise, rows, ev, flt, net)
+        _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+               noise, rows, ev, flt, net)
         k0 += m
         if ls[LS_EVENTS] != 0.0 or ls[LS_DROPPED] != 0.0:
             break
@@ -891,10 +887,14 @@ def run_blocks(n, bt, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, 
 
 
 @njit
-def _block(k0, m, sc, tk, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push,
-           wd, noise, rows, ev, flt, net):
-    """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its events start afresh
-    (``ls[LS_EVENTS]`` then counts this block's)."""
+def _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, push, wd,
+           noise, rows, ev, flt, net):
+    """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its scratch, tick record and events
+    start afresh (``ls[LS_EVENTS]`` then counts this block's).  The scratch is allocated
+    here, not once per call and passed in: 2-3 % slower then in paired runs of
+    benchmarks/loop.py (the compiler no longer knows that the work arrays alias nothing)."""
+    sc = scratch()
+    tk = np.zeros(TK_SIZE)
     ls[LS_EVENTS] = 0.0
     ls[LS_DROPPED] = 0.0
     t = ls[LS_TIME]
