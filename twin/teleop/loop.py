@@ -80,8 +80,9 @@ BLOCK_TICKS = 50
 NOISE_ROWS = 20 * BLOCK_TICKS  # F/T noise rows drawn at once
 AHEAD_BLOCKS = 20  # blocks of a time-only script evaluated at once (_ahead_inputs)
 #: Ticks of one :meth:`TeleopLoop.run` with the built-in controllers (20 blocks): the Python
-#: around a kernel's call, cold after it, cost 1.6 us a tick in calls of one block (78 us a
-#: call: entering and leaving the kernel, the inputs, the hand-over, the events).
+#: around a kernel's call, cold after it, cost 1.6 us a tick in calls of one block
+#: (benchmarks/loop_profile.py; entering and leaving the kernel, the inputs, the hand-over,
+#: the events), 0.9 us in calls of 20 with the profile's own clock reads (docs/teleop.md).
 RUN_TICKS = AHEAD_BLOCKS * BLOCK_TICKS
 
 MASTER_JOINT_NAMES = ["A1", "A2", "A3", "A4", "A5", "A6", "A7"]
