@@ -34,8 +34,10 @@ def _env():
 
 
 def test_the_loop_without_jit_gives_the_same_rows(tmp_path):
-    """Four blocks in one call, each handed to the log by the kernel's code run as Python
-    (twin._ccall's ctypes calls): the rows and the log of the compiled loop."""
+    """Four blocks in one call, handed to the log by the kernel's code run as Python
+    (twin._ccall's ctypes calls; the first surely, the others where the slow Python writer
+    was done with the one before, else by write_block): the rows and the log of the
+    compiled loop."""
     out = tmp_path / "rows.npy"
     subprocess.run([sys.executable, "-c", _SCRIPT.format(case=CASE), str(out)], check=True,
                    env=_env(), cwd=ROOT)

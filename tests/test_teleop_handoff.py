@@ -160,8 +160,11 @@ def test_a_writer_thread_whose_wake_ups_fail_ends_the_run_with_its_error(tmp_pat
     assert hs[HS_OPEN] == 0.0
     with pytest.raises(RuntimeError, match="Bad file descriptor"):
         log.close()
-    run = read_run(tmp_path / "a.mcap")
+    run = read_run(tmp_path / "a.mcap")  # one tag a read: one block in flight at most
     assert run.complete and len(run.rows()) == 3 * BLOCK_TICKS
+    end = run.metadata["run_end"]
+    assert run.status == end["status"] == "error" and "Bad file descriptor" in end["reason"]
+    assert end["rows"] == 3 * BLOCK_TICKS
 
 
 def test_ctrl_c_in_twin_run_finishes_the_log_within_two_blocks_of_the_ticks_run(tmp_path):
@@ -174,10 +177,14 @@ def test_ctrl_c_in_twin_run_finishes_the_log_within_two_blocks_of_the_ticks_run(
     p = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "free-motion", "--duration",
                           "600", "--quiet", "--out", str(out)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (out / "free-motion.mcap").exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(1.0)  # running
+    deadline = time.monotonic() + 120  # running: more than two calls' rows on disk
+    while time.monotonic() < deadline:
+        time.sleep(0.1)
+        try:
+            if len(read_run(out / "free-motion.mcap").rows()) > 2000:
+                break
+        except Exception:  # noqa: BLE001 - not there yet, or its first records not yet
+            pass
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
@@ -185,7 +192,7 @@ def test_ctrl_c_in_twin_run_finishes_the_log_within_two_blocks_of_the_ticks_run(
     run = read_run(out / "free-motion.mcap")
     assert run.complete and run.status == summary["status"] == "interrupted"
     rows = len(run.rows())
-    assert rows == run.metadata["run_end"]["rows"] and rows > 1000
+    assert rows == run.metadata["run_end"]["rows"] and rows > 2000
     assert 0 <= summary["ticks"] - rows <= 2 * BLOCK_TICKS
 
 
@@ -224,6 +231,8 @@ def test_a_killed_run_loses_at_most_two_blocks_of_the_kernel_s(tmp_path, after):
         loop.run(1000, log)  # the kernels loaded
 
         def kill():
+            while loop.tick_index <= 1000:  # the next call under way
+                time.sleep(0.001)
             time.sleep({after})
             fd = os.open({str(mark)!r}, os.O_WRONLY | os.O_CREAT)
             os.write(fd, str(loop.tick_index).encode())  # run by now, at least

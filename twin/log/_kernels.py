@@ -463,25 +463,28 @@ def hand_over(rows, buffer, hs, wake):
     """Hand ``rows`` (n, w) to the writer thread from a compiled kernel (the protocol of
     twin.log.handoff): if no block is in flight and the logger is open, the rows checked
     and copied into ``buffer`` (:func:`take_block`), the counters, then the wake-up byte
-    (``write(2)``).  Returns True if handed over; False leaves everything as it was, for
-    Python's ``write_block`` to hand the rows over (it waits, grows the buffer, and names
-    what is wrong with them)."""
+    (``write(2)``).  Returns True if handed over; False leaves the counters as they were
+    (the buffer too, unless the wake-up failed: it is free then), for Python's
+    ``write_block`` to hand the rows over (it waits, grows the buffer, and names what is
+    wrong with them)."""
     n = rows.shape[0]
     if hs[HS_OPEN] == 0.0 or n > buffer.shape[0] or load_acquire(hs, HS_ON_DISK) != hs[HS_HANDED]:
         return False
     if rows.shape[1] != buffer.shape[1] or not take_block(rows, buffer[:n], hs[HS_T_LAST],
                                                           hs[HS_MAX_BLOCK]):
         return False
-    t_last, handed = hs[HS_T_LAST], hs[HS_HANDED]
+    t_last, handed, n_was = hs[HS_T_LAST], hs[HS_HANDED], hs[HS_N]
     hs[HS_N] = n
     hs[HS_T_LAST] = rows[n - 1, 0]
     hs[HS_ROWS] += n
     store_release(hs, HS_HANDED, handed + 1.0)  # the block, then the count, then the byte
     if ccall_i64(wake[2], (wake[0], wake[1], 1)) != 1:
-        # no byte, so the writer never looks at it: taken back (Python's os.write then
-        # raises the reason)
+        # no byte, so the writer never looks at it: the counters taken back (the buffer,
+        # free, holds these rows now; Python's write_block copies them again, and its
+        # os.write raises the reason)
         hs[HS_ROWS] -= n
         hs[HS_T_LAST] = t_last
+        hs[HS_N] = n_was
         store_release(hs, HS_HANDED, handed)
         return False
     return True

@@ -464,18 +464,16 @@ class RunLogger:
         self._closing = True  # a Ctrl-C now waits until the file is finished
         sh = self._shared
         try:
-            items = []
+            event = None
             if status != "completed":
                 level = "error" if status == "error" else "warning"
                 text = f"run {status}: {reason}" if reason else f"run {status}"
-                items.append(("event", round(self.t_last * _NS), level, text))
+                event = (round(self.t_last * _NS), level, text)
             run_end = encode_metadata("run_end", {
                 "status": status, "reason": reason, "t_end": self.t_last,
                 "rows": self.rows})
-            items.append(("close", run_end))
             sh.handoff.stop_kernels()
-            for item in items:
-                _hand(sh, item)
+            _hand(sh, ("close", run_end, event))  # one item: nothing can come between
             self._closed = True
             self.status = status
             while self._thread.is_alive():
@@ -582,18 +580,22 @@ class RunLogger:
 
 def _hand(sh: _Shared, item: tuple, block: np.ndarray | None = None) -> None:
     """Queue ``item`` (a block in the buffer: ``block``, which is counted) and wake the
-    writer for it.  Every step after the queueing runs in a ``finally``, as plain C calls
-    (no Python call in between, where a signal's handler could raise): an item without its
-    byte, or a block without its count, would leave the writer waiting for ever."""
-    ho = sh.handoff
+    writer for it.  An item without its byte, or a block without its count, would leave the
+    writer waiting for ever, so everything after the queueing runs in a ``finally`` with no
+    call before the last one (a signal's handler raises only at a call's end, a function's
+    start or a backward jump): the counts are computed before, and stored by subscripts."""
+    hs, fd = sh.handoff.hs, sh.handoff.write_fd
+    counted = block is not None
+    n = float(len(block)) if counted else 0.0
+    t = float(block[int(n) - 1, 0]) if counted else 0.0
     try:
         sh.items.put(item)
     finally:
-        if block is not None:
-            ho.hs[HS_T_LAST] = block[len(block) - 1, 0]
-            ho.hs[HS_ROWS] += len(block)
-            ho.hs[HS_HANDED] += 1.0
-        os.write(ho.write_fd, b"q")
+        if counted:
+            hs[HS_T_LAST] = t
+            hs[HS_ROWS] += n
+            hs[HS_HANDED] += 1.0
+        os.write(fd, b"q")
 
 
 def _warm_up(layout: TickLayout, fox: FoxgloveTopics, ticks_id: int, fox_ids: list[int],
@@ -641,6 +643,9 @@ def _writer_thread(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
                 sh.failure = e
         ho.stop_kernels()
         try:
+            writer.add_metadata("run_end", encode_metadata("run_end", {
+                "status": "error", "reason": f"twin.log writer thread: {_describe_exception(e)}",
+                "t_end": sh.t_on_disk if sh.rows_on_disk else 0.0, "rows": sh.rows_on_disk}))
             writer.finish()
         except BaseException:  # noqa: BLE001 - the failure above is what the caller sees
             writer.close()
@@ -684,6 +689,9 @@ def _write_item(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
             item[1].set()
         elif kind == "close":
             if sh.failure is None:
+                if item[2] is not None:  # the end's event ("run interrupted: ...")
+                    tn, lvl, txt = item[2]
+                    sh.events.append((tn, encode_log(tn, lvl, txt)))
                 writer.write_chunk([(events_id, tn, data) for tn, data in sh.events])
                 writer.add_metadata("run_end", item[1])
             writer.finish()

@@ -892,7 +892,8 @@ def _block(k0, m, fn, m_addr, d_addr, lp, ls, mjb, idx, dev, ctl, gsd, mgd, op, 
     """Ticks ``k0 .. k0 + m - 1`` of a call, one block: its scratch, tick record and events
     start afresh (``ls[LS_EVENTS]`` then counts this block's).  The scratch is allocated
     here, not once per call and passed in: 2-3 % slower then in paired runs of
-    benchmarks/loop.py (the compiler no longer knows that the work arrays alias nothing)."""
+    benchmarks/loop.py (likely: the compiler no longer knows that the work arrays alias
+    nothing)."""
     sc = scratch()
     tk = np.zeros(TK_SIZE)
     ls[LS_EVENTS] = 0.0

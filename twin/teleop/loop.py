@@ -502,8 +502,9 @@ class TeleopLoop:
                 loses at most two blocks); anything else with ``write_block(rows, events)``
                 (``twin.teleop.run.RowsSink``) is handed the blocks after the kernel's call.
                 The logged rows are the first ``log.layout.width`` columns of the loop's.
-                Events already in ``self.events`` go with the first block Python hands
-                over.  One thread drives the loop and its log.
+                Events already in ``self.events`` go with the next block that Python
+                hands over (a call's last, when the kernel did not).  One thread drives the
+                loop and its log.
 
         With a script that is not ``time_only`` (evaluated once per block, as it may keep
         state), each kernel call runs one block.

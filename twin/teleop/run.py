@@ -147,13 +147,17 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                 k = min(BLOCK_TICKS if session is not None else loop.run_ticks, n - done)
                 if session is not None:
                     session.wait(float(loop.data.time))  # the block's first tick
-                tick0 = loop.tick_index
+                tick0, rows = loop.tick_index, None
                 try:
                     with signals_masked() if warm and done == 0 else nullcontext():
                         rows = loop.step(k) if session is not None else loop.step(k, log)
                 finally:  # the summary's measures: every tick run, also of an interrupted call
-                    ran = loop.tick_index - tick0
-                    meter.update(loop.rows[:ran])
+                    meter.update(rows if rows is not None
+                                 else loop.rows[:loop.tick_index - tick0])
+                ran = len(rows)
+                if not ran:
+                    raise RuntimeError(f"twin run: the loop's step ran no tick at t = "
+                                       f"{loop.data.time} s")
                 if session is not None:
                     events = loop.pop_events()
                     log.write_block(rows[:, :logged], events)  # (a view: write_block copies)
