@@ -59,7 +59,10 @@ def bench_rows(name: str) -> np.ndarray:
     def fill(topic, field, t):
         if topic == "/master/stylus":
             return stylus[:, :3] if field == "pose.position" else stylus[:, 3:]
-        return timing[:, None]
+        if topic == "/loop/timing":
+            return timing[:, None]
+        # a topic the goldens predate (/network): NaN, as rows_from_arrays leaves it
+        return np.full((len(t), TELEOP_LAYOUT.offsets[(topic, field)][1]), np.nan)
 
     return rows_from_arrays(arrays, fill=fill)
 
