@@ -714,21 +714,28 @@ def test_a_block_behind_a_failed_item_is_released(tmp_path, monkeypatch):
         log.close()
 
 
-def test_at_most_one_block_is_in_flight(tmp_path, monkeypatch):
-    """A slow disk holds the caller up: after each hand-over at most the block just handed
-    over is not on disk (a killed run loses it and the caller's unhanded rows, no more)."""
+def _held_writer(monkeypatch):
+    """A writer thread that writes each block only once the test releases the semaphore
+    returned (one release, one block on disk)."""
     import threading
 
     from twin.log import writer as W
 
     real = W._ChunkBuilder.write
-    go = threading.Semaphore(0)  # the test lets each block reach the disk
+    go = threading.Semaphore(0)
 
     def held(self, *args):
         go.acquire()
         real(self, *args)
 
     monkeypatch.setattr(W._ChunkBuilder, "write", held)
+    return go
+
+
+def test_at_most_one_block_is_in_flight(tmp_path, monkeypatch):
+    """A slow disk holds the caller up: after each hand-over at most the block just handed
+    over is not on disk (a killed run loses it and the caller's unhanded rows, no more)."""
+    go = _held_writer(monkeypatch)
     rows = golden_rows("idle")[:500]
     with RunLogger(tmp_path / "a.mcap") as log:
         behind = []
@@ -812,19 +819,9 @@ def test_a_kernel_s_refused_block_leaves_the_hand_over_as_it_was(what):
 def test_python_hand_overs_wait_for_a_kernel_s_block_on_disk(tmp_path, monkeypatch):
     """A block from a kernel and then blocks from Python: each Python hand-over waits until
     the block before, the kernel's included, is on disk; the log has them in order."""
-    import threading
-
-    from twin.log import writer as W
     from twin.log._kernels import hand_over
 
-    real = W._ChunkBuilder.write
-    go = threading.Semaphore(0)
-
-    def held(self, *args):
-        go.acquire()
-        real(self, *args)
-
-    monkeypatch.setattr(W._ChunkBuilder, "write", held)
+    go = _held_writer(monkeypatch)
     rows = golden_rows("idle")[:150]
     with RunLogger(tmp_path / "a.mcap") as log:
         assert hand_over(rows[:50], *log.kernel_handoff())

@@ -55,6 +55,7 @@ from twin.hardware import (
     MotorBank,
 )
 from twin.hardware.ft_sensor import TARE_SAMPLES
+from twin.log.handoff import HS_SIZE
 from twin.log.ticks import TELEOP_LAYOUT
 from twin.network import NetworkConfig
 from twin.network.config import stylus_axis_0
@@ -317,7 +318,8 @@ class TeleopLoop:
         self._steps = np.full(RUN_TICKS, self.model.opt.timestep)
         self._addr = (np.uint64(self.model._address), np.uint64(self.data._address))
         self._no_push = np.zeros((1, 3))
-        self._no_handoff = (np.zeros((0, 1)), np.zeros(8), np.zeros(3, dtype=np.int64))
+        # no logger: an empty buffer (run_blocks hands nothing over)
+        self._no_handoff = (np.zeros((0, 1)), np.zeros(HS_SIZE), np.zeros(3, dtype=np.int64))
         self._ahead: tuple | None = None  # (ts, T, twist, active, script): time-only
         self._ahead_i = 0
         net = cfg.network
