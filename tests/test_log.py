@@ -269,7 +269,7 @@ def test_fixed_takes_integers_below_2_53_only():
     mode = np.array([codec.DELTA, codec.FIXED, codec.FIXED], dtype=np.uint8)
     out = np.empty(24 + 4 * w + 8 * w * n, dtype=np.uint8)
     end = _kernels.encode_block(np.zeros((w, codec.HISTORY)), rows, mode,
-                                np.zeros(w, dtype=np.int64), float("nan"), out, 0)
+                                np.zeros(w, dtype=np.int64), float("nan"), np.zeros(w), out, 0)
     table = np.frombuffer(out[:end].tobytes(), dtype=codec._COLUMN, count=w, offset=24)
     assert table["mode"].tolist() == [codec.DELTA, codec.FIXED, codec.DELTA]
     assert table["ref"][1] == 9
@@ -294,6 +294,80 @@ def test_blocks_of_codec_version_1_are_still_read():
     dec.decode(v2[0])  # the wrench's last value: a full-precision pattern
     with pytest.raises(codec.CodecError, match="FIXED .* after a value that is not"):
         dec.decode(fixed)
+
+
+def product_rows(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """odd_rows whose master torques are the motors' ``kt * current`` (Table 4.2's torque
+    constants, twin.hardware), the currents at full precision; and the constants."""
+    from twin.hardware import MotorBank
+
+    kt = MotorBank.master().kt
+    rng = np.random.default_rng(seed)
+    rows = odd_rows(n, seed)
+    e, i = L.column("/master/joint_state", "effort"), L.column("/master/motors", "current")
+    rows[:, i:i + 7] = rng.standard_normal((n, 7)) * [2.0, 0.5, 0.5, 2.0, 0.5, 0.5, 0.1]
+    rows[:, e:e + 7] = kt * rows[:, i:i + 7]
+    return rows, kt
+
+
+def test_motor_torques_cost_nothing_beside_their_currents():
+    """``kt * current`` is coded as PRODUCT of the current column with the constant in the
+    block: no stored byte, the constant Table 4.2's bit for bit.  Currents equal across
+    motors on the ranked rows (a COPY's coincidence), a block of zero currents (the last
+    constant stays in use), a zero of either sign and a torque that is no such product
+    (a fault) all come back exact."""
+    rows, kt = product_rows(300, seed=2)
+    e, i = L.column("/master/joint_state", "effort"), L.column("/master/motors", "current")
+    rows[50:100, i + 3] = rows[50:100, i]  # A4's current equals A1's in block 1
+    rows[50:100, e + 3] = kt[3] * rows[50:100, i + 3]
+    rows[100:150, i:i + 7] = 0.0  # block 2: no current anywhere
+    rows[100:150, e:e + 7] = 0.0
+    rows[120, i + 1], rows[120, e + 1] = -0.0, -0.0  # kt * -0.0
+    rows[260, e + 2] += 1e-3  # block 5: the torque of another current
+    enc, dec = codec.BlockEncoder(L, search_every=1), codec.BlockDecoder(L.width)
+    blocks = [enc.encode(rows[s:s + 50]).tobytes() for s in range(0, 300, 50)]
+    for b, block in enumerate(blocks):
+        t = table_of(block)
+        assert (t["mode"][e:e + 7] == codec.PRODUCT).all(), b
+        assert (t["ref"][e:e + 7] == i + np.arange(7)).all()
+        assert (t["mode"][i:i + 7] != codec.COPY).all()  # a PRODUCT's factor stays a base
+        planes = t["planes"][e:e + 7]
+        assert (planes[[0, 1, 3, 4, 5, 6]] == 0).all() and (planes[2] == 0) == (b != 5), b
+        k = np.frombuffer(block, dtype="<f8", count=7, offset=24 + 4 * L.width)
+        assert np.array_equal(bits(k), bits(kt))
+    got = np.concatenate([dec.decode(b) for b in blocks])
+    assert np.array_equal(bits(got), bits(rows))
+
+
+def test_the_loop_s_motor_torques_are_its_currents_times_kt():
+    """In the loop's record of a contact run (the golden rows) every master torque is its
+    current times the motor's kt exactly, so that after the first block with currents the
+    torques cost no stored byte."""
+    rows = golden_rows("contact")
+    e = L.column("/master/joint_state", "effort")
+    enc = codec.BlockEncoder(L)
+    tables = [table_of(enc.encode(rows[s:s + 50])) for s in range(0, len(rows), 50)]
+    stored = [(t["planes"][e:e + 7] != 0).sum() for t in tables]
+    assert sum(stored[4:]) == 0 and len(tables) == 40, stored  # choices at blocks 0, 4, ...
+
+
+def test_decoder_refuses_products_it_cannot_resolve():
+    rows, _ = product_rows(60)
+    e = L.column("/master/joint_state", "effort")
+    block = bytearray(codec.BlockEncoder(L).encode(rows[:50]).tobytes())
+    assert table_of(block)["mode"][e] == codec.PRODUCT
+    c = L.column("/slave/pose_cmd", "pose.orientation")  # a COPY column (odd_rows)
+    assert table_of(block)["mode"][c] == codec.COPYNEG
+    bad = bytearray(block)
+    struct.pack_into("<H", bad, 24 + 4 * e + 2, c)
+    with pytest.raises(codec.CodecError, match=f"column {e}: PRODUCT needs a base reference"):
+        codec.BlockDecoder(L.width).decode(bytes(bad))
+    with pytest.raises(codec.CodecError, match="unknown predictor mode 8 for codec version 2"):
+        codec.BlockDecoder(L.width).decode(bytes(block[:4] + struct.pack("<H", 2) + block[6:]))
+    with pytest.raises(codec.CodecError, match="shorter than its PRODUCT constants"):
+        codec.BlockDecoder(L.width).decode(bytes(block[:24 + 4 * L.width + 8]))
+    assert np.array_equal(bits(codec.BlockDecoder(L.width).decode(bytes(block))),
+                          bits(rows[:50]))
 
 
 def test_decoder_rejects_what_it_cannot_read():
@@ -1124,7 +1198,7 @@ def test_a_format_1_log_is_refused_in_one_line(tmp_path):
         read_run(path)
     msg = str(info.value)
     assert "\n" not in msg and str(path) in msg
-    assert "log format 1" in msg and "log format 2 or 3 only" in msg
+    assert "log format 1" in msg and "log format 2, 3 or 4 only" in msg
     _format1_file(path, with_scenario=False)
     with pytest.raises(LogFormatError, match="log format 1"):
         read_run(path)

@@ -1,10 +1,10 @@
 """Compiled kernels of the log writer (numba, ``nogil``): the writer thread's work per block
 runs here without the GIL, so the loop's thread is not held up by it.
 
-* :func:`costs` and :func:`integral_costs` rank the predictors of ``twin.log.codec`` (bit
-  lengths of residuals);
-* :func:`encode_block` writes a tick block: header, column table and byte planes of the
-  residuals of the chosen predictors (:func:`residual_planes`);
+* :func:`costs`, :func:`integral_costs` and :func:`product_costs` rank the predictors of
+  ``twin.log.codec`` (bit lengths of residuals);
+* :func:`encode_block` writes a tick block: header, column table, PRODUCT constants and
+  byte planes of the residuals of the chosen predictors (:func:`residual_planes`);
 * :func:`block_records` writes the MCAP Message records of a block's chunk: the ``/ticks``
   block, then for each published row its Foxglove-facing protobuf messages (templates of
   ``twin.log.fox`` with the row's doubles and timestamp filled in);
@@ -26,9 +26,9 @@ from twin._jit import JIT_ENABLED, njit
 
 from .handoff import HS_HANDED, HS_MAX_BLOCK, HS_N, HS_ON_DISK, HS_OPEN, HS_ROWS, HS_T_LAST
 
-RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED = range(8)
+RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED, PRODUCT = range(9)
 HISTORY = 3
-VERSION = 2  # the codec version written (twin.log.codec.VERSION)
+VERSION = 3  # the codec version written (twin.log.codec.VERSION)
 MAX_SCALE = 1023  # FIXED: the largest s with 2**s a finite float64
 _SIGN = np.uint64(1 << 63)
 _ZERO = np.uint64(0)
@@ -62,8 +62,9 @@ def _bitlen(r, f1, u1):
 
 
 @njit(nogil=True)
-def _residual(mode, U, ext, c, r, j, h, f1, u1):
-    """Residual of column c at extended row j (>= HISTORY) under ``mode`` (reference r)."""
+def _residual(mode, U, ext, c, r, j, h, f1, u1, k):
+    """Residual of column c at extended row j (>= HISTORY) under ``mode`` (reference r;
+    PRODUCT: the constant k)."""
     u = U[c, j]
     if mode == RAW:
         return u
@@ -78,6 +79,9 @@ def _residual(mode, U, ext, c, r, j, h, f1, u1):
         d = u - u1[0]
     elif mode == COPY:
         d = u - U[r, j]
+    elif mode == PRODUCT:
+        f1[0] = k * ext[r, j]
+        d = u - u1[0]
     else:  # COPYNEG
         d = u - (U[r, j] ^ _SIGN)
     return _zz(d)
@@ -131,7 +135,7 @@ def costs(ext, start, h, iq, iv, pc, pr, base, integ, copy, copyneg):
         for mode in range(4):
             s = 0
             for j in range(start, m):
-                s += _bitlen(_residual(mode, U, ext, c, 0, j, h, f1, u1), f1, u1)
+                s += _bitlen(_residual(mode, U, ext, c, 0, j, h, f1, u1, 0.0), f1, u1)
             base[mode, c] = s
         sc = fixed_scale(U, c, start - 1, m, f1, u1)
         if sc < 0:
@@ -146,14 +150,15 @@ def costs(ext, start, h, iq, iv, pc, pr, base, integ, copy, copyneg):
         for i in range(iq.shape[0]):
             s = 0
             for j in range(start, m):
-                s += _bitlen(_residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1), f1, u1)
+                r = _residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1, 0.0)
+                s += _bitlen(r, f1, u1)
             integ[i] = s
     for i in range(pc.shape[0]):
         s = 0
         t = 0
         for j in range(start, m):
-            s += _bitlen(_residual(COPY, U, ext, pc[i], pr[i], j, h, f1, u1), f1, u1)
-            t += _bitlen(_residual(COPYNEG, U, ext, pc[i], pr[i], j, h, f1, u1), f1, u1)
+            s += _bitlen(_residual(COPY, U, ext, pc[i], pr[i], j, h, f1, u1, 0.0), f1, u1)
+            t += _bitlen(_residual(COPYNEG, U, ext, pc[i], pr[i], j, h, f1, u1, 0.0), f1, u1)
         copy[i] = s
         copyneg[i] = t
 
@@ -168,17 +173,35 @@ def integral_costs(ext, start, h, iq, iv, out):
     for i in range(iq.shape[0]):
         s = 0
         for j in range(start, ext.shape[1]):
-            s += _bitlen(_residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1), f1, u1)
+            r = _residual(INTEGRAL, U, ext, iq[i], iv[i], j, h, f1, u1, 0.0)
+            s += _bitlen(r, f1, u1)
         out[i] = s
 
 
 @njit(nogil=True)
-def residual_planes(ext, mode, ref, h, out, offset):
-    """Column table and byte planes of a block into ``out[offset:]``; returns the end.
+def product_costs(ext, start, pc, pr, mult, out):
+    """``out[i]``: sum of the PRODUCT residual bit lengths of column ``pc[i]`` as the
+    constant ``mult[i]`` times column ``pr[i]``, over extended rows ``start..``."""
+    U = ext.view(np.uint64)
+    f1 = np.empty(1)
+    u1 = f1.view(np.uint64)
+    for i in range(pc.shape[0]):
+        s = 0
+        for j in range(start, ext.shape[1]):
+            r = _residual(PRODUCT, U, ext, pc[i], pr[i], j, 0.0, f1, u1, mult[i])
+            s += _bitlen(r, f1, u1)
+        out[i] = s
+
+
+@njit(nogil=True)
+def residual_planes(ext, mode, ref, h, mult, out, offset):
+    """Column table, PRODUCT constants and byte planes of a block into ``out[offset:]``;
+    returns the end.
 
     ``ext`` (w, HISTORY + n) holds the state rows then the block's rows, column-major.  A
     FIXED column takes its scale from this block (and the row before it), or DELTA if it
-    has none (``fixed_scale``): the table says which."""
+    has none (``fixed_scale``): the table says which.  ``mult[c]`` is the constant of a
+    PRODUCT column c (ignored for the others)."""
     U = ext.view(np.uint64)
     f1 = np.empty(1)
     u1 = f1.view(np.uint64)
@@ -202,7 +225,7 @@ def residual_planes(ext, mode, ref, h, out, offset):
                 acc |= r
         else:
             for k in range(n):
-                r = _residual(mc, U, ext, c, rc, k + HISTORY, h, f1, u1)
+                r = _residual(mc, U, ext, c, rc, k + HISTORY, h, f1, u1, mult[c])
                 res[c, k] = r
                 acc |= r
         mask = 0
@@ -217,6 +240,12 @@ def residual_planes(ext, mode, ref, h, out, offset):
         out[q + 2] = rr & 0xFF
         out[q + 3] = (rr >> 8) & 0xFF
     pos = offset + 4 * w
+    for c in range(w):  # the constants of the PRODUCT columns, in column order
+        if mode[c] == PRODUCT:
+            f1[0] = mult[c]
+            for i in range(8):
+                out[pos + i] = np.uint8((u1[0] >> np.uint64(8 * i)) & _FF)
+            pos += 8
     for p in range(7, -1, -1):
         shift = np.uint64(8 * p)
         for c in range(w):
@@ -231,7 +260,7 @@ _MAGIC = np.frombuffer(b"TWTB", dtype=np.uint8)
 
 
 @njit(nogil=True)
-def encode_block(state, rows, mode, ref, h, out, offset):
+def encode_block(state, rows, mode, ref, h, mult, out, offset):
     """One tick block (``twin.log.codec`` layout) into ``out[offset:]``; returns its end.
 
     ``state`` (w, HISTORY): the last rows of the previous block, column-major, updated to
@@ -254,7 +283,7 @@ def encode_block(state, rows, mode, ref, h, out, offset):
     hu = hb.view(np.uint64)[0]
     for i in range(8):
         out[pos + i] = np.uint8((hu >> np.uint64(8 * i)) & _FF)
-    end = residual_planes(ext, mode, ref, h, out, pos + 8)
+    end = residual_planes(ext, mode, ref, h, mult, out, pos + 8)
     for c in range(w):
         for j in range(HISTORY):
             state[c, j] = ext[c, n + j]
@@ -316,7 +345,7 @@ def _record_head(out, pos, size, cid, seq, t_ns):
 
 
 @njit(nogil=True)
-def block_records(state, rows, mode, ref, h, rate, last_k, ticks_cid, template, slot_off,
+def block_records(state, rows, mode, ref, h, mult, rate, last_k, ticks_cid, template, slot_off,
                   slot_col, bounds, n_topics, cids, seq, out, idx_cid, idx_t, idx_off):
     """The Message records of one block's chunk into ``out``; returns (bytes, messages).
 
@@ -334,7 +363,7 @@ def block_records(state, rows, mode, ref, h, rate, last_k, ticks_cid, template, 
         idx_*: channel, log time and offset of each message (for the message indexes).
     """
     t0 = np.int64(np.rint(rows[0, 0] * 1e9))
-    end = encode_block(state, rows, mode, ref, h, out, 31)
+    end = encode_block(state, rows, mode, ref, h, mult, out, 31)
     _record_head(out, 0, end - 31, ticks_cid, seq[ticks_cid], t0)
     seq[ticks_cid] += 1
     idx_cid[0] = ticks_cid
@@ -504,7 +533,7 @@ def _quiet(fn):
 
 
 if not JIT_ENABLED:
-    for _name in ("costs", "integral_costs", "residual_planes", "encode_block",
+    for _name in ("costs", "integral_costs", "product_costs", "residual_planes", "encode_block",
                   "block_records", "message_indexes", "take_block", "hand_over"):
         globals()[_name] = _quiet(globals()[_name])
     del _name

@@ -116,7 +116,8 @@ def writer_split(rows: np.ndarray, repeats: int) -> tuple[float, float]:
             chunk = _ChunkBuilder(fox, tid, ids, 100.0)
             timed.clear()
             kernels = {k: timer("nogil", getattr(_kernels, k)) for k in
-                       ("block_records", "message_indexes", "costs", "integral_costs")}
+                       ("block_records", "message_indexes", "costs", "integral_costs",
+                        "product_costs")}
             chunk._k = type("K", (), {k: staticmethod(v) for k, v in kernels.items()})
             enc._k = chunk._k
             w._zstd = type("Z", (), {"compress": staticmethod(

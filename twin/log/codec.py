@@ -17,7 +17,8 @@ Byte layout of a block (little-endian; docs/logging.md has the same table):
 offset    size    field
 ========  ======  =============================================================
 0         4       magic ``b"TWTB"``
-4         2       codec version (2; a decoder reads 1 too: no FIXED mode)
+4         2       codec version (3; a decoder reads 2, without PRODUCT, and 1,
+                  without FIXED, too)
 6         2       width ``w`` (columns)
 8         4       ``n`` (rows)
 12        4       reserved, 0
@@ -25,7 +26,9 @@ offset    size    field
 24        4 w     per column: mode (u8), plane mask (u8, bit p set = byte plane p
                   stored), reference column (u16, 0 if the mode has none; FIXED: its
                   scale s)
-24 + 4 w  k n     the stored planes, from plane 7 (most significant byte) down to
+24 + 4 w  8 p     the constants (float64) of the ``p`` PRODUCT columns, in column
+                  order (codec version 3)
+24+4w+8p  k n     the stored planes, from plane 7 (most significant byte) down to
                   plane 0, within a plane the columns in order, ``n`` bytes each
                   (byte p of the column's residuals, rows in order); ``k`` = number
                   of mask bits set
@@ -47,9 +50,13 @@ uint64), arithmetic modulo 2**64, ``zz`` the zigzag map of a signed difference
   row before it); the residual is ``zz(k[k] - k[k-1])`` of those integers.  Quantized
   readings are such: the F/T sensor's 2**-9 N, the controller time's 2**-32 s.  Their
   bit patterns jump with every change of exponent, the integers do not.
+- PRODUCT (8, codec version 3): ``zz(u[k] - bits(c * x_ref[k]))``, ``c`` the column's
+  constant in the block (the ``scales`` triples of the layout: a motor's torque is
+  ``kt * current``, one IEEE multiplication, which every decoder repeats bit for bit).
 
-The reference of COPY and COPYNEG is an earlier column; that of INTEGRAL is a column whose
-own mode is RAW..DELTA3 or FIXED, so a decoder resolves every reference in column order.
+The reference of COPY and COPYNEG is an earlier column; that of INTEGRAL and PRODUCT is a
+column whose own mode is RAW..DELTA3 or FIXED, so a decoder resolves every reference in
+column order once the base columns are decoded.
 """
 
 from __future__ import annotations
@@ -63,14 +70,16 @@ from .ticks import TickLayout
 __all__ = ["BlockDecoder", "BlockEncoder", "CodecError", "MAGIC", "VERSION", "MODE_NAMES"]
 
 MAGIC = b"TWTB"
-VERSION = 2
-VERSIONS = (1, 2)  # read
+VERSION = 3
+VERSIONS = (1, 2, 3)  # read
 HISTORY = 3  # rows of state carried across blocks (DELTA3 needs three)
 CHOICE_ROWS = 32  # rows on which the predictors are ranked
-RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED = range(8)
-MODE_NAMES = ("raw", "delta", "delta2", "delta3", "integral", "copy", "copyneg", "fixed")
+RAW, DELTA, DELTA2, DELTA3, INTEGRAL, COPY, COPYNEG, FIXED, PRODUCT = range(9)
+MODE_NAMES = ("raw", "delta", "delta2", "delta3", "integral", "copy", "copyneg", "fixed",
+              "product")
 _BASE = 4  # modes below this need no other column; FIXED (7) needs none either
-_LAST_MODE = {1: COPYNEG, 2: FIXED}  # per codec version
+_LAST_MODE = {1: COPYNEG, 2: FIXED, 3: PRODUCT}  # per codec version
+PRODUCT_ULPS = 2  # PRODUCT: constants tried on each side of the estimate x / ref
 
 MAX_SCALE = 1023  # FIXED: the largest scale s (2**s a finite float64)
 
@@ -87,6 +96,12 @@ class CodecError(ValueError):
 
 def _unzz(r: np.ndarray) -> np.ndarray:
     return (r >> _ONE) ^ (np.uint64(0) - (r & _ONE))
+
+
+def _is_base(mode) -> np.ndarray:
+    """Whether a column of this mode decodes without another column (RAW..DELTA3, FIXED)."""
+    mode = np.asarray(mode)
+    return (mode < _BASE) | (mode == FIXED)
 
 
 def _step(t: np.ndarray, digits: int) -> float:
@@ -137,15 +152,34 @@ class BlockEncoder:
         self._iq = np.array(iq, dtype=np.int64)
         self._iv = np.array(iv, dtype=np.int64)
         rates = set(iv)
+        sc, sr = [], []
+        for tl in layout.topics:
+            for name, topic, ref in tl.scales:
+                xc, xw = layout.offsets[(tl.topic, name)]
+                try:
+                    rc, rw = layout.offsets[(topic, ref)]
+                except KeyError:
+                    continue  # the reference's topic is not in this layout: no candidate
+                if xw != rw:
+                    raise ValueError(f"{tl.topic}: scales ({name}, {topic}:{ref}) of different "
+                                     f"widths {xw} and {rw}")
+                sc += range(xc, xc + xw)
+                sr += range(rc, rc + rw)
+        # a PRODUCT column is nobody's reference: not a rate, not another product's factor
+        keep = [i for i, c in enumerate(sc) if c not in rates and c not in sr]
+        self._sc = np.array([sc[i] for i in keep], dtype=np.int64)
+        self._sr = np.array([sr[i] for i in keep], dtype=np.int64)
+        self._pk = np.zeros(self._sc.size)  # the last constant found for each pair (0: none)
         groups: dict[tuple, list[int]] = {}
         for tl in layout.topics:
             for name, width in tl.fields:
                 c0 = layout.offsets[(tl.topic, name)][0]
                 groups.setdefault((tl.kind, name, width), []).extend(range(c0, c0 + width))
         pc, pr = [], []
+        factors = set(sr)
         for cols in groups.values():
             for c in cols:
-                if c in rates:  # an INTEGRAL reference must itself be a base column
+                if c in rates or c in factors:  # INTEGRAL and PRODUCT references are base
                     continue
                 for r in cols:
                     if r < c:
@@ -155,6 +189,7 @@ class BlockEncoder:
         self._pr = np.array(pr, dtype=np.int64)
         self._mode = np.full(w, DELTA, dtype=np.uint8)
         self._ref = np.zeros(w, dtype=np.int64)
+        self._mult = np.zeros(w)
         from . import _kernels  # numba: only the writer needs it, not the reader
 
         self._k = _kernels
@@ -165,10 +200,11 @@ class BlockEncoder:
         compiled ``_kernels.encode_block`` continues from (and updates)."""
         return self._state
 
-    def plan(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """(modes, references, step) for the next block, ``rows``: re-chosen on the first
-        block and every ``search_every`` blocks.  Counts the block: encode it next, with
-        ``_kernels.encode_block`` on :attr:`state` (what :meth:`encode` does)."""
+    def plan(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """(modes, references, step, PRODUCT constants) for the next block, ``rows``:
+        re-chosen on the first block and every ``search_every`` blocks.  Counts the block:
+        encode it next, with ``_kernels.encode_block`` on :attr:`state` (what :meth:`encode`
+        does)."""
         n, w = rows.shape
         if w != self.width or n < 1:
             raise ValueError(f"expected (n >= 1, {self.width}) rows, got {rows.shape}")
@@ -186,15 +222,15 @@ class BlockEncoder:
         mode, ref, h = self._mode, self._ref, self._h
         if not np.isfinite(h) and (mode == INTEGRAL).any():  # no step known yet
             mode = np.where(mode == INTEGRAL, DELTA, mode).astype(np.uint8)
-        return mode, ref, h
+        return mode, ref, h, self._mult
 
     def encode(self, rows: np.ndarray) -> np.ndarray:
         """The block of ``rows`` ((n, width) float64, n >= 1) as a uint8 array."""
         rows = np.ascontiguousarray(rows, dtype=np.float64)
-        mode, ref, h = self.plan(rows)
+        mode, ref, h, mult = self.plan(rows)
         n, w = rows.shape
-        out = np.empty(_HEADER.size + 4 * w + 8 * w * n, dtype=np.uint8)
-        end = self._k.encode_block(self._state, rows, mode, ref, h, out, 0)
+        out = np.empty(_HEADER.size + 12 * w + 8 * w * n, dtype=np.uint8)
+        end = self._k.encode_block(self._state, rows, mode, ref, h, mult, out, 0)
         return out[:end]
 
     def _choose_step(self, ext: np.ndarray, t: np.ndarray) -> int:
@@ -248,7 +284,48 @@ class BlockEncoder:
             cols, pick = cols[better], pick[better]
             mode[cols] = np.where(neg[pick], COPYNEG, COPY)
             ref[cols] = pr[pick]
-        self._mode, self._ref = mode, ref
+            best[cols] = c[pick]
+        mult = np.zeros(w)
+        if self._sc.size:
+            self._choose_products(ext, start, mode, ref, best, mult)
+        self._mode, self._ref, self._mult = mode, ref, mult
+
+    def _choose_products(self, ext, start, mode, ref, best, mult) -> None:
+        """PRODUCT where its residuals over the whole block cost at most the column's best
+        on the ranked rows.  The constant is ``x / ref`` at the block's row of the largest
+        finite non-zero reference, or one of the ``PRODUCT_ULPS`` floats on each side of it
+        (the exact constant ``c`` of ``x == c * ref`` is among them: the quotient of a
+        rounded product is within an ulp of it); in a block without such a reference (all
+        zero), the last constant that was exact over a whole block."""
+        pc, pr = self._sc, self._sr
+        x, v = ext[pc, HISTORY:], ext[pr, HISTORY:]  # the estimate from the whole block
+        with np.errstate(all="ignore"):
+            ok = np.isfinite(x) & np.isfinite(v) & (v != 0)
+            row = np.where(ok, np.abs(v), -1.0).argmax(axis=1)
+            i = np.arange(pc.size)
+            k0 = x[i, row] / v[i, row]
+        usable = ok.any(axis=1) & np.isfinite(k0) & (k0 != 0)
+        prev = self._pk
+        known = usable | (prev != 0)
+        k0 = np.where(usable, k0, np.where(prev != 0, prev, 1.0))
+        cands, lo, hi = [k0], k0, k0
+        for _ in range(PRODUCT_ULPS):
+            lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+            cands += [lo, hi]
+        cost = np.zeros((len(cands), pc.size), dtype=np.int64)
+        for m, k in enumerate(cands):
+            self._k.product_costs(ext, HISTORY, pc, pr, np.ascontiguousarray(k), cost[m])
+        pick = cost.argmin(axis=0)
+        c_best = cost[pick, i]
+        # ties go to PRODUCT: the relation is the model's, an equal COPY or a zero DELTA on
+        # the ranked rows is often a coincidence of those rows
+        better = known & _is_base(mode[pr]) & (c_best <= best[pc])
+        cols = pc[better]
+        mode[cols], ref[cols] = PRODUCT, pr[better]
+        k = np.array(cands)[pick, i]
+        mult[cols] = k[better]
+        best[cols] = c_best[better]
+        self._pk = np.where(usable & (c_best == 0), k, prev)  # exact on the whole block
 
 
 class BlockDecoder:
@@ -276,6 +353,16 @@ class BlockDecoder:
         off = _HEADER.size
         table = np.frombuffer(buf, dtype=_COLUMN, count=w, offset=off)
         off += table.nbytes
+        modes, refs = table["mode"], table["ref"].astype(np.intp)
+        if modes.max(initial=0) > _LAST_MODE[version]:
+            raise CodecError(f"unknown predictor mode {int(modes.max())} for codec version "
+                             f"{version}")
+        products = np.flatnonzero(modes == PRODUCT)
+        if len(buf) < off + 8 * products.size:
+            raise CodecError(f"tick block of {len(buf)} bytes is shorter than its PRODUCT "
+                             f"constants")
+        mult = np.frombuffer(buf, dtype="<f8", count=products.size, offset=off)
+        off += mult.nbytes
         present = np.unpackbits(table["planes"][:, None], axis=1, count=8, bitorder="little")
         stored = present.T[::-1].astype(bool)  # (8, w), plane 7 first
         k = int(stored.sum())
@@ -284,10 +371,6 @@ class BlockDecoder:
         planes = np.zeros((8, w, n), dtype=np.uint8)
         planes[stored] = np.frombuffer(buf, dtype=np.uint8, count=k * n, offset=off).reshape(k, n)
         R = np.ascontiguousarray(planes[::-1].transpose(1, 2, 0)).view(np.uint64)[:, :, 0]
-        modes, refs = table["mode"], table["ref"].astype(np.intp)
-        if modes.max(initial=0) > _LAST_MODE[version]:
-            raise CodecError(f"unknown predictor mode {int(modes.max())} for codec version "
-                             f"{version}")
         D = _unzz(R)
         S = self._state
         U = np.empty((w, n), dtype=np.uint64)
@@ -317,11 +400,15 @@ class BlockDecoder:
             U[c] = np.ldexp(k.astype(np.float64), -s).view(np.uint64)
         for c in np.flatnonzero((modes >= _BASE) & (modes != FIXED)):
             mode, r = modes[c], refs[c]
-            if mode == INTEGRAL:
-                if not (0 <= r < w) or (_BASE <= modes[r] < FIXED):
-                    raise CodecError(f"column {c}: INTEGRAL needs a base reference column, "
-                                     f"got {r}")
-                U[c] = _integrate(S[c, 2], U[r].view(np.float64) * h, D[c])
+            if mode in (INTEGRAL, PRODUCT):
+                if not (0 <= r < w) or not _is_base(modes[r]):
+                    raise CodecError(f"column {c}: {MODE_NAMES[mode].upper()} needs a base "
+                                     f"reference column, got {r}")
+                if mode == INTEGRAL:
+                    U[c] = _integrate(S[c, 2], U[r].view(np.float64) * h, D[c])
+                else:
+                    k = mult[np.searchsorted(products, c)]
+                    U[c] = (k * U[r].view(np.float64)).view(np.uint64) + D[c]
             else:
                 if not (0 <= r < c):
                     raise CodecError(f"column {c}: COPY needs an earlier reference, got {r}")

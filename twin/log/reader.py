@@ -1,4 +1,4 @@
-"""``read_run``: a run log (format 3, or 2) back as numpy arrays, also when the run was killed.
+"""``read_run``: a run log (format 4, or 3 or 2) back as numpy arrays, also when the run was killed.
 
 The file is read front to back (``twin.log.mcapfile.scan``), never through its summary, so a
 file whose writer was killed reads the same way as a finished one: every complete chunk and
@@ -322,7 +322,7 @@ class Run:
 
 def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
              salvage: bool = False) -> Run:
-    """Read a run log written by ``RunLogger`` (log format 3, or 2), finished, killed or cut.
+    """Read a run log written by ``RunLogger`` (log format 4, or 3 or 2), finished, killed or cut.
 
     Args:
         path: the ``.mcap`` file.
@@ -437,4 +437,5 @@ def _damaged(path: Path, what: str, blocks: int) -> str:
 def _format_message(path: Path, found) -> str:
     what = f"log format {found}" if found is not None else "no log format (not a twin run log)"
     return (f"{path}: {what}; this version of twin reads log format "
-            f"{' or '.join(READ_FORMATS)} only (re-run the scenario to get a new log)")
+            f"{', '.join(READ_FORMATS[:-1])} or {READ_FORMATS[-1]} only (re-run the scenario "
+            f"to get a new log)")

@@ -1,11 +1,11 @@
 """The constants of the log format (version, channel names, event levels) and the metadata
 encoding shared by the writer and the reader.
 
-Log format 3 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``,
-codec version 2), Foxglove-facing protobuf topics derived from them (``twin.log.fox``),
-events as ``foxglove.Log`` on ``/events``.  Format 2 is the same with codec-1 blocks and is
-still read.  Log format 1 (JSON messages per topic per tick) is no longer read: ``read_run``
-names the format it found and fails.
+Log format 4 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``,
+codec version 3), Foxglove-facing protobuf topics derived from them (``twin.log.fox``),
+events as ``foxglove.Log`` on ``/events``.  Formats 3 and 2 are the same with codec-2 and
+codec-1 blocks and are still read.  Log format 1 (JSON messages per topic per tick) is no
+longer read: ``read_run`` names the format it found and fails.
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ __all__ = ["LOG_FORMAT", "READ_FORMATS", "LEVELS", "FOXGLOVE_LOG_LEVELS", "TICKS
 
 #: Version of the layout of a run log (channels, block codec, metadata records).  Format 3
 #: is format 2 with tick blocks of codec version 2 (``twin.log.codec``: the FIXED
-#: predictor), which a reader of format 2 cannot decode.
-LOG_FORMAT = "3"
-#: The formats this version reads: 2 (codec 1 blocks) and 3.
-READ_FORMATS = ("2", "3")
+#: predictor), which a reader of format 2 cannot decode; format 4 is format 3 with blocks of
+#: codec version 3 (the PRODUCT predictor), which a reader of format 3 cannot decode.
+LOG_FORMAT = "4"
+#: The formats this version reads: 2 (codec 1 blocks), 3 (codec 2) and 4.
+READ_FORMATS = ("2", "3", "4")
 
 #: The channel of the tick blocks, and its MCAP message encoding (no schema: the layout is in
 #: the channel's metadata, the block format in docs/logging.md and ``twin.log.codec``).

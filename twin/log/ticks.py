@@ -40,6 +40,10 @@ class TopicLayout:
             ``field[k] == field[k-1] + dt * rate[k]`` exactly (semi-implicit Euler, as MuJoCo
             integrates joint positions); the log codec uses it as a predictor (a hint only:
             a pair that does not hold costs size, never correctness).
+        scales: ``(field, topic, ref)`` triples: each column ``j`` of ``field`` is a constant
+            multiple of column ``j`` of ``topic``'s field ``ref``, ``field[k] == c_j *
+            ref[k]`` in float64 exactly (a motor's torque ``kt * current``); the log codec's
+            PRODUCT predictor (a hint too).
     """
 
     topic: str
@@ -50,6 +54,7 @@ class TopicLayout:
     integer: tuple[str, ...] = ()
     description: str = ""
     integrates: tuple[tuple[str, str], ...] = ()
+    scales: tuple[tuple[str, str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,8 @@ class TickLayout:
         return {"width": self.width, "topics": [
             {"topic": tl.topic, "kind": tl.kind, "fields": [list(f) for f in tl.fields],
              "frame": tl.frame, "names": list(tl.names), "integer": list(tl.integer),
-             "description": tl.description, "integrates": [list(p) for p in tl.integrates]}
+             "description": tl.description, "integrates": [list(p) for p in tl.integrates],
+             "scales": [list(p) for p in tl.scales]}
             for tl in self.topics]}
 
     def to_json(self) -> str:
@@ -103,7 +109,8 @@ class TickLayout:
                 TopicLayout(t["topic"], t["kind"], tuple((str(n), int(w)) for n, w in t["fields"]),
                             t.get("frame", ""), tuple(t.get("names", ())),
                             tuple(t.get("integer", ())), t.get("description", ""),
-                            tuple((str(a), str(b)) for a, b in t.get("integrates", ())))
+                            tuple((str(a), str(b)) for a, b in t.get("integrates", ())),
+                            tuple((str(a), str(b), str(c)) for a, b, c in t.get("scales", ())))
                 for t in d["topics"]))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"malformed tick layout: {e!r}") from None
@@ -127,7 +134,8 @@ TELEOP_LAYOUT = TickLayout((
     TopicLayout("/master/joint_state", "joint_state",
                 (("position", 7), ("velocity", 7), ("effort", 7)), names=MASTER_JOINTS,
                 description="master motor angles A1..A7 (rad), rates (rad/s), motor torques "
-                            "applied (N m)", integrates=(("position", "velocity"),)),
+                            "applied (N m)", integrates=(("position", "velocity"),),
+                scales=(("effort", "/master/motors", "current"),)),  # kt * current
     TopicLayout("/master/motors", "motors", (("current", 7), ("voltage", 7), ("counts", 7)),
                 names=MASTER_JOINTS, integer=("counts",),
                 description="drive currents delivered (A), command voltages signed by the "

@@ -666,12 +666,12 @@ def _write_item(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
             return False
         if kind == "block":
             _, rows, block_events = item
-            mode, ref, h = encoder.plan(rows)
+            mode, ref, h, mult = encoder.plan(rows)
             extra = [(events_id, tn, encode_log(tn, lvl, txt))
                      for tn, lvl, txt in block_events]
             extra.extend((events_id, tn, data) for tn, data in sh.events)
             sh.events.clear()
-            chunk.write(writer, encoder.state, rows, mode, ref, h, extra)
+            chunk.write(writer, encoder.state, rows, mode, ref, h, mult, extra)
             with sh.lock:
                 sh.blocks += 1
                 sh.rows_on_disk += len(rows)
@@ -741,27 +741,27 @@ class _ChunkBuilder:
         self._buf = np.empty(0, dtype=np.uint8)
         self._idx = np.empty((3, 0), dtype=np.int64)
 
-    def records(self, state, rows, mode, ref, h):
+    def records(self, state, rows, mode, ref, h, mult):
         """(records, index): the block's Message records (uint8) and, per message, its
         channel, log time and offset (3, m)."""
         n, w = rows.shape
         m = n if self._rate else 0  # published rows at most
-        size = 31 + 24 + 4 * w + 8 * w * n + m * self._per_row
+        size = 31 + 24 + 12 * w + 8 * w * n + m * self._per_row
         if self._buf.size < size:
             self._buf = np.empty(size, dtype=np.uint8)
         if self._idx.shape[1] < 1 + m * (len(self._cids) + 1):
             self._idx = np.empty((3, 1 + m * (len(self._cids) + 1)), dtype=np.int64)
         f = self._fox
         end, nmsg = self._k.block_records(
-            state, rows, mode, ref, h, self._rate, self._last_k, self._ticks_id, f.template,
+            state, rows, mode, ref, h, mult, self._rate, self._last_k, self._ticks_id, f.template,
             f.slot_off, f.slot_col, f.bounds, f.n_topics, self._cids, self._seq, self._buf,
             self._idx[0], self._idx[1], self._idx[2])
         return self._buf[:end], self._idx[:, :nmsg]
 
-    def write(self, writer: McapWriter, state, rows, mode, ref, h, extra) -> None:
+    def write(self, writer: McapWriter, state, rows, mode, ref, h, mult, extra) -> None:
         if self._derived and self._rate:
             extra = self._derived_messages(rows) + list(extra)
-        records, index = self.records(state, rows, mode, ref, h)
+        records, index = self.records(state, rows, mode, ref, h, mult)
         if self._derived and self._rate:
             # derived messages on a kernel-built channel (/tf) continue its sequence numbers
             for cid in {c for _, c in self._derived if c in self._cids.tolist()}:
