@@ -288,7 +288,9 @@ def test_blocks_of_codec_version_1_are_still_read():
     dec = codec.BlockDecoder(L.width)
     assert np.array_equal(bits(np.concatenate([dec.decode(b) for b in v1])), bits(rows))
     fixed = codec.BlockEncoder(L).encode(quantized_rows(50)).tobytes()
-    with pytest.raises(codec.CodecError, match="unknown predictor mode 7 for codec version 1"):
+    assert codec.FIXED in table_of(fixed)["mode"]
+    with pytest.raises(codec.CodecError, match=f"unknown predictor mode "
+                       f"{table_of(fixed)['mode'].max()} for codec version 1"):
         codec.BlockDecoder(L.width).decode(fixed[:4] + struct.pack("<H", 1) + fixed[6:])
     dec = codec.BlockDecoder(L.width)
     dec.decode(v2[0])  # the wrench's last value: a full-precision pattern
@@ -313,24 +315,27 @@ def product_rows(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 def test_motor_torques_cost_nothing_beside_their_currents():
     """``kt * current`` is coded as PRODUCT of the current column with the constant in the
     block: no stored byte, the constant Table 4.2's bit for bit.  Currents equal across
-    motors on the ranked rows (a COPY's coincidence), a block of zero currents (the last
-    constant stays in use), a zero of either sign and a torque that is no such product
-    (a fault) all come back exact."""
+    motors in a block (a COPY's coincidence), a zero of either sign and a torque that is no
+    such product (a fault) all come back exact; a block without any current has no constant
+    to find and is coded otherwise, exactly too."""
     rows, kt = product_rows(300, seed=2)
     e, i = L.column("/master/joint_state", "effort"), L.column("/master/motors", "current")
     rows[50:100, i + 3] = rows[50:100, i]  # A4's current equals A1's in block 1
     rows[50:100, e + 3] = kt[3] * rows[50:100, i + 3]
     rows[100:150, i:i + 7] = 0.0  # block 2: no current anywhere
     rows[100:150, e:e + 7] = 0.0
-    rows[120, i + 1], rows[120, e + 1] = -0.0, -0.0  # kt * -0.0
+    rows[170, i + 1], rows[170, e + 1] = -0.0, -0.0  # kt * -0.0
     rows[260, e + 2] += 1e-3  # block 5: the torque of another current
     enc, dec = codec.BlockEncoder(L, search_every=1), codec.BlockDecoder(L.width)
     blocks = [enc.encode(rows[s:s + 50]).tobytes() for s in range(0, 300, 50)]
     for b, block in enumerate(blocks):
         t = table_of(block)
+        assert (t["mode"][i:i + 7] != codec.COPY).all()  # a PRODUCT's factor stays a base
+        if b == 2:
+            assert (t["mode"][e:e + 7] != codec.PRODUCT).all()
+            continue
         assert (t["mode"][e:e + 7] == codec.PRODUCT).all(), b
         assert (t["ref"][e:e + 7] == i + np.arange(7)).all()
-        assert (t["mode"][i:i + 7] != codec.COPY).all()  # a PRODUCT's factor stays a base
         planes = t["planes"][e:e + 7]
         assert (planes[[0, 1, 3, 4, 5, 6]] == 0).all() and (planes[2] == 0) == (b != 5), b
         k = np.frombuffer(block, dtype="<f8", count=7, offset=24 + 4 * L.width)
@@ -339,10 +344,65 @@ def test_motor_torques_cost_nothing_beside_their_currents():
     assert np.array_equal(bits(got), bits(rows))
 
 
+SPECIAL = [np.nan, -np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -2.2e-308, 1.7e308, 1e-300]
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_products_round_trip_whatever_the_values(data):
+    """Random rows for a layout with PRODUCT pairs and a COPY candidate of the products:
+    factors that are quantized (FIXED) or not, specials (NaN payloads, infinities, zeros of
+    both signs, subnormals, the largest doubles) in either column, constants of any
+    magnitude, products that hold on some rows only, blocks of 1 to 40 rows: every bit
+    comes back."""
+    w = data.draw(st.integers(1, 4))
+    layout = TickLayout((
+        TopicLayout("/m", "motors", (("current", w),)),
+        TopicLayout("/j", "joint_state", (("effort", w),),
+                    scales=(("effort", "/m", "current"),)),
+        TopicLayout("/k", "joint_state", (("effort", w),)),
+    ))
+    n = data.draw(st.integers(1, 120))
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    cur = rng.standard_normal((n, w)) * 10.0 ** rng.integers(-300, 300, w)
+    if data.draw(st.booleans()):
+        cur = np.round(cur * 512) / 512 if np.all(np.abs(cur) < 1e12) else cur  # FIXED
+    k = rng.standard_normal(w) * 10.0 ** rng.integers(-300, 300, w)
+    with np.errstate(all="ignore"):
+        eff = k * cur
+    where = rng.random((n, w)) < data.draw(st.sampled_from([0.0, 0.02, 0.3]))
+    eff[where] = rng.standard_normal(where.sum())
+    for a in (cur, eff):
+        hit = rng.random((n, w)) < 0.05
+        a[hit] = rng.choice(SPECIAL, hit.sum())
+    copy = np.where(rng.random((n, w)) < 0.5, eff, rng.standard_normal((n, w)))
+    rows = np.column_stack([np.arange(n) * 1e-3, cur, eff, copy])
+    block = data.draw(st.integers(1, 40))
+    enc = codec.BlockEncoder(layout, search_every=data.draw(st.integers(1, 4)))
+    dec = codec.BlockDecoder(layout.width)
+    got = np.concatenate([dec.decode(enc.encode(rows[s:s + block]).tobytes())
+                          for s in range(0, n, block)])
+    assert np.array_equal(bits(got), bits(rows))
+
+
+def test_blocks_of_codec_version_2_are_still_read():
+    """A block without PRODUCT is a codec-2 block but for its version field: a log of
+    format 3 decodes as it did."""
+    rows = quantized_rows(100)
+    enc = codec.BlockEncoder(TickLayout(tuple(  # the layout before the scales
+        TopicLayout(**{**t.__dict__, "scales": ()}) for t in L.topics)))
+    v3 = [enc.encode(rows[s:s + 50]).tobytes() for s in (0, 50)]
+    assert all(codec.PRODUCT not in table_of(b)["mode"] for b in v3)
+    assert any(codec.FIXED in table_of(b)["mode"] for b in v3)
+    v2 = [b[:4] + struct.pack("<H", 2) + b[6:] for b in v3]
+    dec = codec.BlockDecoder(L.width)
+    assert np.array_equal(bits(np.concatenate([dec.decode(b) for b in v2])), bits(rows))
+
+
 def test_the_loop_s_motor_torques_are_its_currents_times_kt():
     """In the loop's record of a contact run (the golden rows) every master torque is its
-    current times the motor's kt exactly, so that after the first block with currents the
-    torques cost no stored byte."""
+    current times the motor's kt exactly, so that once the predictors are chosen on a block
+    where every motor carries current, the torques cost no stored byte."""
     rows = golden_rows("contact")
     e = L.column("/master/joint_state", "effort")
     enc = codec.BlockEncoder(L)

@@ -1,8 +1,8 @@
 """Compiled kernels of the log writer (numba, ``nogil``): the writer thread's work per block
 runs here without the GIL, so the loop's thread is not held up by it.
 
-* :func:`costs`, :func:`integral_costs` and :func:`product_costs` rank the predictors of
-  ``twin.log.codec`` (bit lengths of residuals);
+* :func:`costs` and :func:`integral_costs` rank the predictors of ``twin.log.codec`` (bit
+  lengths of residuals), :func:`choose_products` picks the PRODUCT columns and constants;
 * :func:`encode_block` writes a tick block: header, column table, PRODUCT constants and
   byte planes of the residuals of the chosen predictors (:func:`residual_planes`);
 * :func:`block_records` writes the MCAP Message records of a block's chunk: the ``/ticks``
@@ -179,18 +179,86 @@ def integral_costs(ext, start, h, iq, iv, out):
 
 
 @njit(nogil=True)
-def product_costs(ext, start, pc, pr, mult, out):
-    """``out[i]``: sum of the PRODUCT residual bit lengths of column ``pc[i]`` as the
-    constant ``mult[i]`` times column ``pr[i]``, over extended rows ``start..``."""
+def _product_cost(U, ext, c, r, j0, j1, k, f1, u1):
+    """Sum of the PRODUCT residual bit lengths of column c as k times column r, rows j0..j1-1."""
+    s = 0
+    for j in range(j0, j1):
+        s += _bitlen(_residual(PRODUCT, U, ext, c, r, j, 0.0, f1, u1, k), f1, u1)
+    return s
+
+
+@njit(nogil=True)
+def _block_cost(U, ext, c, mode, r, h, f1, u1):
+    """Sum of the residual bit lengths of column c over the block (rows HISTORY..) under
+    ``mode`` (reference r) as ``residual_planes`` would code it (FIXED falls back to DELTA
+    without a scale)."""
+    m = ext.shape[1]
+    s = 0
+    if mode == FIXED:
+        sc = fixed_scale(U, c, HISTORY - 1, m, f1, u1)
+        if sc >= 0:
+            scale = 2.0 ** sc
+            for j in range(HISTORY, m):
+                s += _bitlen(_fixed_residual(ext, c, j, scale), f1, u1)
+            return s
+        mode = DELTA
+    for j in range(HISTORY, m):
+        s += _bitlen(_residual(mode, U, ext, c, r, j, h, f1, u1, 0.0), f1, u1)
+    return s
+
+
+@njit(nogil=True)
+def choose_products(ext, h, pc, pr, ulps, mode, ref, mult):
+    """PRODUCT for column ``pc[i]`` as a constant times column ``pr[i]`` where it pays, in
+    ``mode`` and ``ref`` (the predictors chosen so far) and ``mult`` (the constants).
+
+    The constant: ``x / ref`` at the block's row (``HISTORY..``) of the largest finite
+    non-zero reference, or one of the ``ulps`` floats on each side of it (for products in
+    the normal range the exact factor is within an ulp of that quotient), the one with the
+    smallest residuals over the whole block; finite and non-zero, so that a prediction is
+    NaN only where the reference is.  PRODUCT is taken where its residuals over the block
+    plus the 64 bits of its constant cost less than those of the predictor chosen so far,
+    or where it is exact over the block and that predictor is a COPY (an equal copy is
+    mostly a coincidence of the rows it was ranked on: two motors with the same kt and
+    current, which the next blocks, coded with the same choice, do not keep).  The
+    reference must be a base column (RAW..DELTA3, FIXED) for a decoder to resolve it."""
     U = ext.view(np.uint64)
     f1 = np.empty(1)
     u1 = f1.view(np.uint64)
+    kb = np.empty(1)
+    ku = kb.view(np.uint64)
+    m = ext.shape[1]
     for i in range(pc.shape[0]):
-        s = 0
-        for j in range(start, ext.shape[1]):
-            r = _residual(PRODUCT, U, ext, pc[i], pr[i], j, 0.0, f1, u1, mult[i])
-            s += _bitlen(r, f1, u1)
-        out[i] = s
+        c, r = pc[i], pr[i]
+        if not (mode[r] < INTEGRAL or mode[r] == FIXED):
+            continue
+        big = -1.0
+        k0 = 0.0
+        for j in range(HISTORY, m):
+            x, v = ext[c, j], ext[r, j]
+            if abs(x) < np.inf and abs(v) < np.inf and v != 0.0 and abs(v) > big:
+                big = abs(v)
+                k0 = x / v
+        if not (abs(k0) < np.inf) or k0 == 0.0:
+            continue
+        kb[0] = k0
+        u0 = ku[0]
+        k_best, c_block = 0.0, -1
+        for d in range(-ulps, ulps + 1):  # neighbours of k0 in magnitude, k0's sign
+            ku[0] = u0 + np.uint64(d) if d >= 0 else u0 - np.uint64(-d)
+            k = kb[0]
+            if not (abs(k) < np.inf) or k == 0.0 or (k < 0.0) != (k0 < 0.0):
+                continue
+            cb = _product_cost(U, ext, c, r, HISTORY, m, k, f1, u1)
+            if c_block < 0 or cb < c_block:
+                k_best, c_block = k, cb
+        if c_block < 0:
+            continue
+        rival = _block_cost(U, ext, c, mode[c], ref[c], h, f1, u1)
+        if c_block + 64 < rival or (c_block == 0 and (mode[c] == COPY or mode[c] == COPYNEG)):
+            mode[c] = PRODUCT
+            ref[c] = r
+            mult[c] = k_best
 
 
 @njit(nogil=True)
@@ -241,7 +309,7 @@ def residual_planes(ext, mode, ref, h, mult, out, offset):
         out[q + 3] = (rr >> 8) & 0xFF
     pos = offset + 4 * w
     for c in range(w):  # the constants of the PRODUCT columns, in column order
-        if mode[c] == PRODUCT:
+        if out[offset + 4 * c] == PRODUCT:  # the table's (final) mode
             f1[0] = mult[c]
             for i in range(8):
                 out[pos + i] = np.uint8((u1[0] >> np.uint64(8 * i)) & _FF)
@@ -533,7 +601,7 @@ def _quiet(fn):
 
 
 if not JIT_ENABLED:
-    for _name in ("costs", "integral_costs", "product_costs", "residual_planes", "encode_block",
+    for _name in ("costs", "integral_costs", "choose_products", "residual_planes", "encode_block",
                   "block_records", "message_indexes", "take_block", "hand_over"):
         globals()[_name] = _quiet(globals()[_name])
     del _name

@@ -117,7 +117,7 @@ def writer_split(rows: np.ndarray, repeats: int) -> tuple[float, float]:
             timed.clear()
             kernels = {k: timer("nogil", getattr(_kernels, k)) for k in
                        ("block_records", "message_indexes", "costs", "integral_costs",
-                        "product_costs")}
+                        "choose_products")}
             chunk._k = type("K", (), {k: staticmethod(v) for k, v in kernels.items()})
             enc._k = chunk._k
             w._zstd = type("Z", (), {"compress": staticmethod(

@@ -51,8 +51,10 @@ uint64), arithmetic modulo 2**64, ``zz`` the zigzag map of a signed difference
   readings are such: the F/T sensor's 2**-9 N, the controller time's 2**-32 s.  Their
   bit patterns jump with every change of exponent, the integers do not.
 - PRODUCT (8, codec version 3): ``zz(u[k] - bits(c * x_ref[k]))``, ``c`` the column's
-  constant in the block (the ``scales`` triples of the layout: a motor's torque is
-  ``kt * current``, one IEEE multiplication, which every decoder repeats bit for bit).
+  constant in the block, finite and non-zero (the ``scales`` triples of the layout: a
+  motor's torque is ``kt * current``, one IEEE multiplication, which a decoder repeats bit
+  for bit; a NaN reference gives its own NaN back where NaN payloads propagate, as on
+  x86-64 and ARM64 under Linux, the same limit as INTEGRAL's sum).
 
 The reference of COPY and COPYNEG is an earlier column; that of INTEGRAL and PRODUCT is a
 column whose own mode is RAW..DELTA3 or FIXED, so a decoder resolves every reference in
@@ -79,7 +81,8 @@ MODE_NAMES = ("raw", "delta", "delta2", "delta3", "integral", "copy", "copyneg",
               "product")
 _BASE = 4  # modes below this need no other column; FIXED (7) needs none either
 _LAST_MODE = {1: COPYNEG, 2: FIXED, 3: PRODUCT}  # per codec version
-PRODUCT_ULPS = 2  # PRODUCT: constants tried on each side of the estimate x / ref
+PRODUCT_ULPS = 2  # PRODUCT: constants tried on each side of the estimate x / ref (an ulp
+#                    is enough for normal-range products; subnormal ones cost size only)
 
 MAX_SCALE = 1023  # FIXED: the largest scale s (2**s a finite float64)
 
@@ -169,7 +172,6 @@ class BlockEncoder:
         keep = [i for i, c in enumerate(sc) if c not in rates and c not in sr]
         self._sc = np.array([sc[i] for i in keep], dtype=np.int64)
         self._sr = np.array([sr[i] for i in keep], dtype=np.int64)
-        self._pk = np.zeros(self._sc.size)  # the last constant found for each pair (0: none)
         groups: dict[tuple, list[int]] = {}
         for tl in layout.topics:
             for name, width in tl.fields:
@@ -284,48 +286,10 @@ class BlockEncoder:
             cols, pick = cols[better], pick[better]
             mode[cols] = np.where(neg[pick], COPYNEG, COPY)
             ref[cols] = pr[pick]
-            best[cols] = c[pick]
         mult = np.zeros(w)
-        if self._sc.size:
-            self._choose_products(ext, start, mode, ref, best, mult)
+        if self._sc.size:  # the motors' torques: kt * current
+            self._k.choose_products(ext, h, self._sc, self._sr, PRODUCT_ULPS, mode, ref, mult)
         self._mode, self._ref, self._mult = mode, ref, mult
-
-    def _choose_products(self, ext, start, mode, ref, best, mult) -> None:
-        """PRODUCT where its residuals over the whole block cost at most the column's best
-        on the ranked rows.  The constant is ``x / ref`` at the block's row of the largest
-        finite non-zero reference, or one of the ``PRODUCT_ULPS`` floats on each side of it
-        (the exact constant ``c`` of ``x == c * ref`` is among them: the quotient of a
-        rounded product is within an ulp of it); in a block without such a reference (all
-        zero), the last constant that was exact over a whole block."""
-        pc, pr = self._sc, self._sr
-        x, v = ext[pc, HISTORY:], ext[pr, HISTORY:]  # the estimate from the whole block
-        with np.errstate(all="ignore"):
-            ok = np.isfinite(x) & np.isfinite(v) & (v != 0)
-            row = np.where(ok, np.abs(v), -1.0).argmax(axis=1)
-            i = np.arange(pc.size)
-            k0 = x[i, row] / v[i, row]
-        usable = ok.any(axis=1) & np.isfinite(k0) & (k0 != 0)
-        prev = self._pk
-        known = usable | (prev != 0)
-        k0 = np.where(usable, k0, np.where(prev != 0, prev, 1.0))
-        cands, lo, hi = [k0], k0, k0
-        for _ in range(PRODUCT_ULPS):
-            lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
-            cands += [lo, hi]
-        cost = np.zeros((len(cands), pc.size), dtype=np.int64)
-        for m, k in enumerate(cands):
-            self._k.product_costs(ext, HISTORY, pc, pr, np.ascontiguousarray(k), cost[m])
-        pick = cost.argmin(axis=0)
-        c_best = cost[pick, i]
-        # ties go to PRODUCT: the relation is the model's, an equal COPY or a zero DELTA on
-        # the ranked rows is often a coincidence of those rows
-        better = known & _is_base(mode[pr]) & (c_best <= best[pc])
-        cols = pc[better]
-        mode[cols], ref[cols] = PRODUCT, pr[better]
-        k = np.array(cands)[pick, i]
-        mult[cols] = k[better]
-        best[cols] = c_best[better]
-        self._pk = np.where(usable & (c_best == 0), k, prev)  # exact on the whole block
 
 
 class BlockDecoder:
