@@ -408,12 +408,18 @@ def test_a_local_cluster_by_address(tmp_path):
         assert [r["status"] for r in rows] == ["completed"] * 4
         assert rows[0]["tracking.position_rms_total_m"] > 0
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
+        # the leader alone: it stops what it started in about 2 s, where a SIGTERM to every
+        # process of the group has each stop on its own and takes 40 s (timeouts inside ray)
+        head.send_signal(signal.SIGTERM)
         try:
             head.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
+            head.kill()
             head.wait()
+        try:  # anything it left behind
+            os.killpg(head.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 @pytest.mark.parametrize("name", ["free-motion", "force-feedback"])
