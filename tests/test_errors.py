@@ -314,6 +314,71 @@ def test_an_interruption_a_ctypes_callback_dropped_is_raised_after_the_compile(m
             callback()
             reached = True
     assert reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # the compile the drop broke off fails later: the error is the interruption's context
+    with pytest.raises(KeyboardInterrupt) as info:
+        with _interruption_kept():
+            callback()
+            raise RuntimeError("no compiled object yet")
+    assert isinstance(info.value.__context__, RuntimeError)
+    with pytest.raises(ValueError):  # no drop: the error is the error
+        with _interruption_kept():
+            raise ValueError("a bad parameter")
+
+
+@pytest.mark.parametrize("where", ["scenario", "meter", "logger"])
+def test_a_dropped_interruption_anywhere_in_the_start_up_stops_the_run(where, tmp_path,
+                                                                      monkeypatch):
+    """Every step of ``run_scenario``'s start-up that loads kernels (the scenario's scripts,
+    the loop, the summary's meter, the log writer's) keeps a Ctrl-C that an LLVM callback
+    dropped and raises it before the first tick: it was lost in the writer's start-up (a
+    SIGTERM there ran ``twin run idle --duration 600`` to its end).  The log, once opened,
+    is finished saying interrupted."""
+    import ctypes
+    import dataclasses
+    import os
+
+    import twin.log.writer as writer
+    import twin.study.measures as measures
+    from twin import scenarios
+    from twin.log import read_run
+    from twin.teleop.run import run_scenario
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        pytest.skip("SIGINT is handled by someone else here")
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: None)  # ctypes reports the drop
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10000):  # the handler runs in here: its KeyboardInterrupt is dropped
+            pass
+
+    def dropping(fn):
+        def call(*a, **k):
+            out = fn(*a, **k)
+            callback()
+            return out
+        return call
+
+    params = scenarios.parameters("idle", duration=5.0)
+    if where == "scenario":
+        sc = scenarios.get("idle")
+        monkeypatch.setattr(scenarios, "get", lambda name: dataclasses.replace(
+            sc, build=dropping(sc.build)))
+    else:
+        target = {"meter": (measures.NetworkMeter, "__init__"),
+                  "logger": (writer, "_warm_up")}[where]
+        monkeypatch.setattr(*target, dropping(getattr(*target)))
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario("idle", params, tmp_path, progress=False)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if where == "logger":
+        run = read_run(tmp_path / "idle.mcap")
+        assert run.complete and run.status == "interrupted" and len(run.rows()) == 0
+        summary = json.loads((tmp_path / "idle.summary.json").read_text())
+        assert summary["status"] == "interrupted" and summary["ticks"] == 0
+    else:
+        assert not (tmp_path / "idle.mcap").exists()
 
 
 def test_a_signal_during_the_teardown_leaves_the_exit_code():

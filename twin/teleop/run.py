@@ -92,7 +92,8 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     has the robots' geometry (``/scene``), body frames (on ``/tf``) and force arrows
     (``/forces``) whenever it has Foxglove topics (``foxglove_rate`` > 0)."""
     sc = scenarios.get(name)
-    cfg, script, push = sc.build(params)
+    with _interruption_kept():  # the scripts' kernels load (below: why)
+        cfg, script, push = sc.build(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     mcap_path = out_dir / f"{name}.mcap" if sink is None else None
@@ -110,18 +111,18 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     # mask (the log's writer thread keeps both signals blocked, so the main thread's mask
     # holds them; a live view's server thread does not, and there it narrows the window)
     warm = cache_is_warm()
-    with _interruption_kept():
+    with _interruption_kept():  # every step of the start-up that may load or compile kernels
         loop = TeleopLoop(cfg, script, push, controllers=params.get("controllers"))
-    from twin.study.measures import NetworkMeter
+        from twin.study.measures import NetworkMeter
 
-    meter = NetworkMeter(TELEOP_LAYOUT, params, name)  # the summary's ``network``
-    for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
-        loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
-                    value=float(f["value"] or 0))
+        meter = NetworkMeter(TELEOP_LAYOUT, params, name)  # the summary's ``network``
+        for f in params.get("faults", []):  # scripted faults (twin.scenarios.faults)
+            loop.inject(f["kind"], f["start"], f["end"], channel=f["channel"],
+                        value=float(f["value"] or 0))
+        frames = static_frames(loop)
+        scene, derived = (_scene(loop), _producers(loop)) if foxglove_rate else (None, [])
     n = round(cfg.duration / cfg.control_dt)
     status = "completed"
-    frames = static_frames(loop)
-    scene, derived = (_scene(loop), _producers(loop)) if foxglove_rate else (None, [])
     session = None
     try:  # a summary also when the logger's own start-up (its kernels) is interrupted
         if live is not None:
@@ -135,11 +136,11 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                       f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
         ideal = cfg.network.ideal(cfg.control_dt)
         logged = IDEAL_LAYOUT.width if ideal and sink is None else TELEOP_LAYOUT.width
-        with sink if sink is not None else RunLogger(
+        with sink if sink is not None else _started(lambda: RunLogger(
                 mcap_path, meta, layout=IDEAL_LAYOUT if ideal else TELEOP_LAYOUT,
                 static_frames=frames, tf_frames=TF_FRAMES,
                 foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
-                derived=derived, derived_every=DERIVED_EVERY) as log:
+                derived=derived, derived_every=DERIVED_EVERY)) as log:
             done = 0
             while done < n:
                 # headless: calls of up to 20 blocks, each block handed to the log from the
@@ -217,7 +218,10 @@ class _interruption_kept:
     Ctrl-C back), a Ctrl-C or SIGTERM raised inside one of LLVM's callbacks, called through
     ctypes, is printed and dropped: remember that one came, and raise it again on the way
     out if its exception did not get there.  The handlers in place (Python's, the CLI's) are wrapped
-    meanwhile and put back on exit; in any thread but the main one, a no-op."""
+    meanwhile and put back on exit; in any thread but the main one, a no-op.  An error that
+    comes out after such a drop is taken for its consequence and becomes the context of the
+    interruption raised (a Ctrl-C that broke a compile off is a Ctrl-C, not an internal
+    error)."""
 
     def __enter__(self):
         import signal
@@ -242,10 +246,27 @@ class _interruption_kept:
         for signum, old in self._old.items():
             if signal.getsignal(signum) == self._handler:
                 signal.signal(signum, old)
-        if exc_type is None and self._seen is not None:
+        if self._seen is not None and (exc_type is None or issubclass(exc_type, Exception)):
+            # the dropped one, raised now; an error on its way out (numba's, of a compile
+            # the dropped interruption broke off: "no compiled object yet") is its context
             signum, frame = self._seen
-            self._old[signum](signum, frame)  # the dropped one, raised now
+            self._old[signum](signum, frame)
         return False
+
+
+def _started(make):
+    """``make()`` (a RunLogger, whose start loads the writer's kernels) under
+    :class:`_interruption_kept`; a Ctrl-C or SIGTERM dropped meanwhile finishes the
+    logger's file as interrupted and is raised."""
+    log = None
+    try:
+        with _interruption_kept():
+            log = make()
+    except BaseException as e:
+        if log is not None:
+            log.__exit__(type(e), e, e.__traceback__)
+        raise
+    return log
 
 
 def _network(loop: TeleopLoop, meter) -> dict:
