@@ -330,9 +330,9 @@ def test_a_dropped_interruption_anywhere_in_the_start_up_stops_the_run(where, tm
                                                                       monkeypatch):
     """Every step of ``run_scenario``'s start-up that loads kernels (the scenario's scripts,
     the loop, the summary's meter, the log writer's) keeps a Ctrl-C that an LLVM callback
-    dropped and raises it before the first tick: it was lost in the writer's start-up (a
-    SIGTERM there ran ``twin run idle --duration 600`` to its end).  The log, once opened,
-    is finished saying interrupted."""
+    dropped and raises it before the first tick (a SIGTERM dropped outside the loop's
+    construction, which alone was covered, once ran ``twin run idle --duration 600`` to its
+    end).  The log, once opened, is finished saying interrupted."""
     import ctypes
     import dataclasses
     import os
