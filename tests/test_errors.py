@@ -396,6 +396,26 @@ def test_a_signal_during_the_teardown_leaves_the_exit_code():
     assert p.returncode == 3 and p.stderr == "", (p.returncode, p.stderr)
 
 
+def test_a_keyboard_interrupt_that_escaped_pyrun_code_does_not_kill_the_exit(tmp_path):
+    """CPython ends a ``python -m`` process by SIGINT (exit -2, the code lost) when a
+    KeyboardInterrupt once escaped code run through ``PyRun_*``, as mujoco's callbacks
+    module runs code, even one ``main`` caught and reported: a Ctrl-C while a cold cache
+    compiled gave "interrupted (Ctrl-C)" and then exit -2 for 1 in 8 tries under load.
+    ``entry`` clears that flag before it exits with main's code."""
+    (tmp_path / "escaped.py").write_text(
+        "import ctypes\n"
+        "import twin.cli as c\n"
+        "def main():\n"
+        "    ctypes.pythonapi.PyRun_SimpleStringFlags(b'raise KeyboardInterrupt', None)\n"
+        "    return 130\n"
+        "c.main = main\n"
+        "c.entry()\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    p = subprocess.run([sys.executable, "-m", "escaped"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 130, (p.returncode, p.stderr)
+
+
 def test_sigterm_mid_run_summary_and_log_agree(tmp_path):
     from twin._jit import cache_is_warm
 

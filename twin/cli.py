@@ -579,6 +579,21 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def _forget_unhandled_keyboard_interrupt() -> None:
+    """CPython ends a process by SIGINT (exit -2: "killed by Ctrl-C" to a shell, the exit
+    code lost) when a KeyboardInterrupt once escaped code it ran through ``PyRun_*``: that
+    sets a flag, which nothing but the next such run clears.  mujoco's pybind11 callbacks
+    module runs code so; a Ctrl-C handled there while numba compiles on a cold cache
+    reached ``main``, which reported it (exit 130), and the process was then killed by
+    SIGINT.  Running nothing through ``PyRun`` clears the flag."""
+    import ctypes
+
+    try:
+        ctypes.pythonapi.PyRun_SimpleStringFlags(b"", None)
+    except (AttributeError, OSError):  # not CPython, or no libpython symbols: keep the flag
+        pass
+
+
 def entry() -> None:
     """The ``twin`` command: :func:`main`, then exit with its code.  Once ``main`` has
     returned, every output is finished (the log, the summary, the one line), and the
@@ -590,6 +605,7 @@ def entry() -> None:
     import signal
     import threading
 
+    _forget_unhandled_keyboard_interrupt()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # left in place by the finalisation
         signal.signal(signal.SIGTERM, lambda *_: os._exit(code))
