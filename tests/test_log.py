@@ -366,7 +366,7 @@ def test_products_round_trip_whatever_the_values(data):
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
     cur = rng.standard_normal((n, w)) * 10.0 ** rng.integers(-300, 300, w)
     if data.draw(st.booleans()):
-        cur = np.round(cur * 512) / 512 if np.all(np.abs(cur) < 1e12) else cur  # FIXED
+        cur = rng.integers(-2000, 2001, (n, w)) * 2.0 ** -9  # a quantized factor: FIXED
     k = rng.standard_normal(w) * 10.0 ** rng.integers(-300, 300, w)
     with np.errstate(all="ignore"):
         eff = k * cur
