@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 
 from twin import scenarios  # noqa: E402
 from twin.log import RunLogger  # noqa: E402
+from twin.log.resolution import teleop_resolution  # noqa: E402
 from twin.sim._mjc import profiler_timers  # noqa: E402
 from twin.sim.scene import Scene  # noqa: E402
 from twin.teleop.loop import TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
@@ -83,8 +84,9 @@ def loop_rate(duration: float, logging: bool, bare: BareScene, segment: float = 
         # One log of the whole run, as twin run writes it (its fixed part, ~19 kB of
         # schemas, metadata and summary, counted once).  The constructor loads the writer's
         # kernels: outside the timing, as twin run's start-up is.  The rows twin run logs:
-        # an ideal network's leave out /network (twin.teleop.run).
+        # an ideal network's leave out /network (twin.teleop.run), at its resolution.
         log = (RunLogger(path, {"benchmark": "loop"}, layout=IDEAL_LAYOUT,
+                         resolution=teleop_resolution(IDEAL_LAYOUT),
                          static_frames=static_frames(loop), tf_frames=TF_FRAMES)
                if logging else None)
         for _ in range(n_seg):

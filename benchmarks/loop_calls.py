@@ -35,6 +35,7 @@ from loop import BareScene  # noqa: E402
 from twin import scenarios  # noqa: E402
 from twin._ccall import ccall_i64, libc_address  # noqa: E402
 from twin.log import RunLogger  # noqa: E402
+from twin.log.resolution import teleop_resolution  # noqa: E402
 from twin.sim._mjc import cycle_seconds, cycles  # noqa: E402
 from twin.teleop.loop import TF_FRAMES, TeleopLoop, static_frames  # noqa: E402
 from twin.teleop.run import IDEAL_LAYOUT  # noqa: E402
@@ -113,8 +114,8 @@ def logged_run(seconds: int = 10) -> None:
     loop.run(1000)
     with tempfile.TemporaryDirectory() as tmp:
         log = RunLogger(os.path.join(tmp, "a.mcap"), {"benchmark": "loop_calls"},
-                        layout=IDEAL_LAYOUT, static_frames=static_frames(loop),
-                        tf_frames=TF_FRAMES)
+                        layout=IDEAL_LAYOUT, resolution=teleop_resolution(IDEAL_LAYOUT),
+                        static_frames=static_frames(loop), tf_frames=TF_FRAMES)
         real, python = log.write_block, []
         log.write_block = lambda rows, events=(): (python.append(len(rows)),
                                                    real(rows, events))

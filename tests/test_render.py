@@ -26,15 +26,36 @@ ROOT = Path(__file__).resolve().parents[1]
 MIN_VARIANCE = 100.0
 
 
-@pytest.fixture(scope="module")
-def run_log(tmp_path_factory):
+def _contact_log(tmp_path_factory, exact_log: bool) -> Path:
     from twin import scenarios
     from twin.teleop.run import run_scenario
 
     out = tmp_path_factory.mktemp("render_run")
     params = scenarios.parameters("contact", ["approach=0.3", "hold=0.2"], duration=0.8)
-    summary = run_scenario("contact", params, out, progress=False)
+    summary = run_scenario("contact", params, out, progress=False, exact_log=exact_log)
     return Path(summary["log"])
+
+
+@pytest.fixture(scope="module")
+def run_log(tmp_path_factory):
+    """A log as ``twin run`` writes it (at twin.log.resolution's resolution)."""
+    return _contact_log(tmp_path_factory, exact_log=False)
+
+
+@pytest.fixture(scope="module", params=["exact", "resolution"])
+def logs(request, tmp_path_factory, run_log):
+    """The same run's log kept exactly and at the default resolution, with the bound on the
+    replayed tool point's distance from the logged one: exact, only the forward kinematics'
+    rounding; at the resolution, half a quantum on the logged point and on each joint angle
+    (times the distance of its axis from the tool)."""
+    from twin.kinematics import CrsA465
+    from twin.log.resolution import QUANTUM
+
+    if request.param == "exact":
+        return _contact_log(tmp_path_factory, exact_log=True), 1e-9
+    arm = CrsA465()
+    reach = arm.a2 + arm.d4 + arm.d6  # Table 5.1: no joint axis is farther from the tool
+    return run_log, QUANTUM / 2 * (1 + 6 * reach) + 1e-9
 
 
 def _render(*args, timeout=300):
@@ -43,9 +64,10 @@ def _render(*args, timeout=300):
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-def test_replay_sets_the_logged_state(run_log):
+def test_replay_sets_the_logged_state(logs):
     from twin.log import read_run
 
+    run_log, atol = logs
     rp = Replay(run_log)
     times = rp.frame_times(15.0)
     assert times[0] == pytest.approx(rp.t_start) and times[-1] <= rp.t_end + 1e-12
@@ -57,7 +79,7 @@ def test_replay_sets_the_logged_state(run_log):
     np.testing.assert_array_equal(rp.scene.slave.joint_angles(), q[-1])
     # The tool site after replay of the last frame is the logged actual tool point.
     tool = rp.scene.slave.tool_pose()[:3, 3]
-    np.testing.assert_allclose(tool, pose["pose.position"][-1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tool, pose["pose.position"][-1], rtol=0, atol=atol)
     qm = run.series("/master/joint_state")["position"][im]
     np.testing.assert_allclose(rp.scene.master.motor_angles(), qm, rtol=0, atol=0)
     assert rp.scene.data.time == rp.t_end  # time set, never stepped

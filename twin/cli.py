@@ -145,6 +145,10 @@ def _parser():
     r.add_argument("--foxglove-rate", type=float, default=100.0, metavar="HZ",
                    help="rows per simulated second copied to the log's Foxglove topics "
                         "(default 100; 0: none, only the full-rate /ticks and /events)")
+    r.add_argument("--exact-log", action="store_true",
+                   help="keep every value of every tick bit for bit in the log (default: "
+                        "to 2**-24 SI units, 0.06 um, 0.06 urad, ...; docs/logging.md, "
+                        "Resolution)")
     lv = r.add_argument_group("live view (docs/teleop.md, Live view)")
     lv.add_argument("--live", action="store_true",
                     help="pace the run to the wall clock and serve it to Foxglove over "
@@ -255,7 +259,7 @@ def _run(args, parser) -> int:
 
         summary = run_scenario(args.scenario, params, out,
                                progress=False if args.quiet else None, live=live,
-                               foxglove_rate=fr)
+                               foxglove_rate=fr, exact_log=args.exact_log)
     except BaseException as exc:
         _tidy_failed_run(out, args.scenario, created, exc)
         if isinstance(exc, OSError) and not exc.filename:

@@ -27,6 +27,7 @@ import numpy as np
 from .codec import BlockDecoder, CodecError
 from .fox import decode_log, published_rows
 from .mcapfile import scan
+from .resolution import Resolution
 from .schemas import (
     EVENTS_TOPIC,
     READ_FORMATS,
@@ -87,6 +88,9 @@ class Run:
             none: ``""``).
         channel_metadata: ``{MCAP topic: {key: str}}``.
         frames: ``{"static_frames": [...], "tf_frames": [...]}`` as given to the writer.
+        resolution: how finely the rows were kept (a
+            :class:`~twin.log.resolution.Resolution`: ``twin run``'s rounding), or None:
+            every value bit for bit (``twin run --exact-log``, logs before it).
         complete: the file was finished (summary, footer and closing magic present, both CRCs
             right).
         truncated: the file ends before its data section does (the writer was killed, or the
@@ -110,6 +114,7 @@ class Run:
         self.channels: dict[str, str] = {}
         self.channel_metadata: dict[str, dict[str, str]] = {}
         self.frames: dict[str, list] = {"static_frames": [], "tf_frames": []}
+        self.resolution: Resolution | None = None
         self.complete = False
         self.truncated = False
         self.corrupt: str | None = None
@@ -388,9 +393,11 @@ def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
         frames = decode_metadata_value(ticks.metadata.get("frames", "{}"))
         run.frames = {"static_frames": list(frames.get("static_frames", [])),
                       "tf_frames": list(frames.get("tf_frames", []))}
+        res = ticks.metadata.get("resolution", "exact")
+        run.resolution = None if res == "exact" else Resolution.from_json(run.layout, res)
     except (ValueError, KeyError, TypeError, AttributeError, IndexError) as e:
-        raise LogError(f"{run.path}: the {TICKS_TOPIC} channel's layout or frames are "
-                       f"unreadable ({type(e).__name__}: {e})") from None
+        raise LogError(f"{run.path}: the {TICKS_TOPIC} channel's layout, frames or resolution "
+                       f"are unreadable ({type(e).__name__}: {e})") from None
     for ch in s.channels.values():
         run.channels[ch.topic] = ch.schema_name
         run.channel_metadata[ch.topic] = dict(ch.metadata)

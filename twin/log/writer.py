@@ -46,6 +46,7 @@ from .fox import SCHEMAS, FoxgloveTopics, encode_log
 from .fox import published_rows as fox_published
 from .handoff import HS_HANDED, HS_N, HS_ROWS, HS_T_LAST, TAG_KERNEL, Handoff
 from .mcapfile import McapWriter
+from .resolution import Resolution
 from .schemas import (
     EVENTS_TOPIC,
     LEVELS,
@@ -118,6 +119,8 @@ class _Shared:
         self.handoff: Handoff | None = None
         self.lock = threading.Lock()  # the counters below and ``failure``
         self.failure: BaseException | None = None
+        #: the rows' rounding before they are coded (None: every value exactly)
+        self.resolution: Resolution | None = None
         #: the writer thread's events outside blocks, written with the next chunk
         self.events: list[tuple[int, bytes]] = []
         self.rows_on_disk = 0
@@ -161,6 +164,9 @@ class RunLogger:
             ``foxglove_rate``.
         derived_every: the derived messages are made of every ``derived_every``-th published
             row (those whose 1/rate interval index is a multiple of it: ``Run.published``).
+        resolution: how finely the rows are kept (``twin.log.resolution``; ``twin run``
+            gives ``teleop_resolution``): rounded on the writer thread before they are
+            coded, also for the Foxglove copies.  None: every value bit for bit.
         max_block: the longest block accepted (s of simulated time, last row minus first):
             what a killed run may lose is at most two blocks.
         compression_level: zstd level of the chunks.
@@ -185,6 +191,7 @@ class RunLogger:
         scene: bytes | None = None,
         derived: Sequence[Any] = (),
         derived_every: int = 1,
+        resolution: Resolution | None = None,
         max_block: float = 0.1,
         compression_level: int = 3,
         search_every: int = 4,
@@ -231,6 +238,12 @@ class RunLogger:
         self._signal_reason: str | None = None
         self._closed = True  # until the file is set up (also what __del__ looks at)
         self._shared = _Shared()
+        if resolution is not None:
+            if not isinstance(resolution, Resolution) or resolution.layout != layout:
+                raise ValueError("resolution: expected a twin.log.resolution.Resolution of "
+                                 f"this layout or None, got {resolution!r}")
+            if not resolution.lossless:
+                self._shared.resolution = resolution
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         writer = McapWriter(self.path, profile="",
@@ -242,6 +255,8 @@ class RunLogger:
                           "codec": f"{codec.MAGIC.decode()} {codec.VERSION}",
                           "units": "SI", "frames": encode_metadata_value(frames),
                           "foxglove_rate": repr(self._rate if fox.channels() else 0.0),
+                          "resolution": (self._shared.resolution.to_json()
+                                         if self._shared.resolution else "exact"),
                           "description": "every tick row; block format in docs/logging.md"}
             ticks_id = writer.add_channel(TICKS_TOPIC, TICKS_ENCODING, 0, ticks_meta)
             schema_ids: dict[str, int] = {}
@@ -666,6 +681,8 @@ def _write_item(sh: _Shared, writer: McapWriter, encoder: codec.BlockEncoder,
             return False
         if kind == "block":
             _, rows, block_events = item
+            if sh.resolution is not None:
+                rows = sh.resolution.apply(rows)
             mode, ref, h, mult = encoder.plan(rows)
             extra = [(events_id, tn, encode_log(tn, lvl, txt))
                      for tn, lvl, txt in block_events]

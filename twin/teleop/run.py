@@ -18,6 +18,7 @@ from twin._outputs import write_text_atomic
 from twin._signals import signals_masked
 from twin.live.session import LiveOptions
 from twin.log import Run, RunLogger
+from twin.log.resolution import Resolution, teleop_resolution
 from twin.log.ticks import TELEOP_LAYOUT, TickLayout
 
 from .loop import BLOCK_TICKS, TF_FRAMES, TeleopLoop, static_frames
@@ -35,13 +36,16 @@ def _progress(done: float, total: float, start: float, stream) -> None:
 class RowsSink:
     """Where a run's blocks go instead of its MCAP log (``run_scenario(..., sink=...)``):
     every row and event kept in memory, :meth:`run` a ``twin.log.Run`` of them, as
-    ``read_run`` would read the log.  For studies that keep no logs (``twin sweep``): no
-    encoding, no compression, no writer thread."""
+    ``read_run`` would read the log (the rows at the log's ``resolution``, which
+    ``run_scenario`` sets: a study's metrics are the same whether it keeps its logs or
+    not).  For studies that keep no logs (``twin sweep``): no encoding, no compression, no
+    writer thread."""
 
     def __init__(self) -> None:
         self._rows: list[np.ndarray] = []
         self._events: list[tuple[float, str, str]] = []
         self.meta: dict = {}
+        self.resolution: Resolution | None = None  # None: every value exactly
 
     def __enter__(self) -> RowsSink:
         return self
@@ -59,7 +63,10 @@ class RowsSink:
         rows = np.concatenate(self._rows) if self._rows else np.empty((0, TELEOP_LAYOUT.width))
         end = {"status": status, "reason": None,
                "t_end": float(rows[-1, 0]) if len(rows) else None, "rows": len(rows)}
-        return Run.from_rows(rows, {"scenario": self.meta, "run_end": end}, self._events)
+        run = Run.from_rows(rows if self.resolution is None else self.resolution.apply(rows),
+                            {"scenario": self.meta, "run_end": end}, self._events)
+        run.resolution = self.resolution
+        return run
 
 
 #: The log's body frames (/tf) and force arrows (/forces) are made of every third published
@@ -81,7 +88,7 @@ assert TELEOP_LAYOUT.topics[-1].topic == "/network"
 
 def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None = None,
                  foxglove_rate: float = 100.0, live: LiveOptions | None = None,
-                 sink: RowsSink | None = None) -> dict:
+                 sink: RowsSink | None = None, exact_log: bool = False) -> dict:
     """Run scenario ``name`` with validated ``params``; returns the summary dict.
 
     ``sink``: keep the rows in memory there instead of writing ``DIR/SCENARIO.mcap`` (the
@@ -90,7 +97,10 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     ``live``: a ``twin.live.session.LiveOptions`` to pace the run to the wall clock and
     show it (Foxglove server, MuJoCo viewer); the summary then has ``pacing``.  The log
     has the robots' geometry (``/scene``), body frames (on ``/tf``) and force arrows
-    (``/forces``) whenever it has Foxglove topics (``foxglove_rate`` > 0)."""
+    (``/forces``) whenever it has Foxglove topics (``foxglove_rate`` > 0).
+
+    ``exact_log``: keep every value of the log's rows bit for bit, instead of at
+    ``twin.log.resolution.teleop_resolution`` (2**-24 SI units: 1.5 to 2.5 times smaller)."""
     sc = scenarios.get(name)
     with _interruption_kept():  # the scripts' kernels load (below: why)
         cfg, script, push = sc.build(params)
@@ -101,6 +111,7 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     meta = {"scenario": name, "seed": params["seed"], "parameters": params}
     if sink is not None:
         sink.meta, foxglove_rate, live = meta, 0.0, None
+        sink.resolution = None if exact_log else teleop_resolution(TELEOP_LAYOUT)
     start = time.perf_counter()
     from twin._jit import cache_is_warm
 
@@ -136,8 +147,10 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
                       f"connection, Foxglove WebSocket)", file=sys.stderr, flush=True)
         ideal = cfg.network.ideal(cfg.control_dt)
         logged = IDEAL_LAYOUT.width if ideal and sink is None else TELEOP_LAYOUT.width
+        layout = IDEAL_LAYOUT if ideal else TELEOP_LAYOUT
         with sink if sink is not None else _started(lambda: RunLogger(
-                mcap_path, meta, layout=IDEAL_LAYOUT if ideal else TELEOP_LAYOUT,
+                mcap_path, meta, layout=layout,
+                resolution=None if exact_log else teleop_resolution(layout),
                 static_frames=frames, tf_frames=TF_FRAMES,
                 foxglove_rate=foxglove_rate, foxglove_topics=_topics(), scene=scene,
                 derived=derived, derived_every=DERIVED_EVERY)) as log:

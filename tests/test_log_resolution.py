@@ -1,0 +1,196 @@
+"""The log's resolution (twin.log.resolution): which columns are rounded and how, that the
+rounding is bounded, idempotent and keeps NaN, infinities and large values, that ``twin run``
+writes the loop's rows at it (and bit for bit with ``--exact-log``), and that it is stored
+in the log and read back."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from twin import scenarios
+from twin.log import RunLogger, read_run
+from twin.log.fox import round_view
+from twin.log.reader import LogError
+from twin.log.resolution import QUANTUM, RULES, Resolution, teleop_resolution
+from twin.log.ticks import TELEOP_LAYOUT, TickLayout, TopicLayout
+from twin.teleop.run import IDEAL_LAYOUT, RowsSink, run_scenario
+
+RES = teleop_resolution()
+L = TELEOP_LAYOUT
+
+
+def _cols(rule: str) -> np.ndarray:
+    return np.flatnonzero(RES.kinds == RULES.index(rule))
+
+
+def test_teleop_rules_keep_time_device_io_and_packet_flags_exact():
+    exact = {(t, f) for t, f, r in RES.describe() if r == "exact"}
+    assert exact == {("/master/motors", "counts"), ("/master/motors", "voltage"),
+                     ("/network", "age"), ("/network", "arrived")}
+    assert RES.kinds[0] == RULES.index("exact")  # the time
+    assert {(t, f) for t, f, r in RES.describe() if r == "float32"} == {
+        ("/closure", "violation_max"), ("/loop/timing", "controller_s")}
+    assert RES.rule("/slave/joint_state", "velocity") == "quantum"
+    assert RES.rule("/slave/wrench", "force") == "quantum"  # whole F/T counts: unchanged
+    # the ideal network's layout is a part of the row; the same rules
+    ideal = teleop_resolution(IDEAL_LAYOUT)
+    np.testing.assert_array_equal(ideal.kinds, RES.kinds[:IDEAL_LAYOUT.width])
+    assert teleop_resolution(exact=[("/slave/pose", "pose.position")]).rule(
+        "/slave/pose", "pose.position") == "exact"
+
+
+def test_fields_outside_the_teleop_layout_are_kept_exactly():
+    other = TickLayout((TopicLayout("/mine", "scalar", (("x", 2),)),))
+    assert teleop_resolution(other).lossless
+
+
+def test_a_bad_field_or_rule_is_refused_naming_the_alternatives():
+    with pytest.raises(KeyError, match="not in the tick layout; known"):
+        Resolution(L, {("/slave/pose", "nope"): "quantum"})
+    with pytest.raises(ValueError, match=r"'coarse' is not one of \('exact', 'float32', "):
+        Resolution(L, {("/slave/pose", "pose.position"): "coarse"})
+
+
+def _rows(n=200, seed=3) -> np.ndarray:
+    """Rows with the magnitudes of a loop's: values from 1e-12 to 1e3, both signs."""
+    rng = np.random.default_rng(seed)
+    rows = rng.standard_normal((n, L.width)) * 10.0 ** rng.uniform(-12, 3, (n, L.width))
+    rows[:, 0] = np.arange(n) * 1e-3
+    return rows
+
+
+def test_quantum_columns_are_the_nearest_whole_multiples():
+    rows = _rows()
+    out = RES.apply(rows)
+    q = _cols("quantum")
+    k = out[:, q] / QUANTUM
+    np.testing.assert_array_equal(k, np.round(k))  # whole multiples
+    assert np.max(np.abs(out[:, q] - rows[:, q])) <= QUANTUM / 2
+    # nearest, ties to even: 0.5 and 2.5 quanta go down, 1.5 up
+    t = rows.copy()
+    t[:3, q[0]] = np.array([0.5, 1.5, 2.5]) * QUANTUM
+    np.testing.assert_array_equal(RES.apply(t)[:3, q[0]], np.array([0.0, 2.0, 2.0]) * QUANTUM)
+
+
+def test_exact_and_float32_columns():
+    rows = _rows()
+    out = RES.apply(rows)
+    e, f = _cols("exact"), _cols("float32")
+    np.testing.assert_array_equal(out[:, e].view(np.uint64), rows[:, e].view(np.uint64))
+    np.testing.assert_array_equal(out[:, f].view(np.uint64),
+                                  round_view(rows[:, f]).view(np.uint64))
+
+
+def test_nan_infinities_large_values_and_zeros():
+    q = _cols("quantum")[0]
+    special = np.array([np.nan, np.inf, -np.inf, 2.0 ** 28, -(2.0 ** 28) - 0.5, 1e300,
+                        -0.0, -1e-12, 1e-300, 2.0 ** 28 - QUANTUM / 4])
+    rows = np.zeros((len(special), L.width))
+    rows[:, q] = special
+    got = RES.apply(rows)[:, q]
+    assert np.isnan(got[0]) and got[1] == np.inf and got[2] == -np.inf  # never a number
+    # from 2**28 up every float64 is a whole multiple already: kept as it is
+    np.testing.assert_array_equal(got[3:6], special[3:6])
+    # zeros of either sign, and what rounds to zero, are +0.0 (FIXED codes them)
+    assert not np.signbit(got[6:9]).any() and (got[6:9] == 0.0).all()
+    assert got[9] == 2.0 ** 28  # the nearest multiple, not a kept value
+
+
+def test_rows_given_are_not_changed():
+    rows = _rows()
+    before = rows.copy()
+    RES.apply(rows)
+    np.testing.assert_array_equal(rows.view(np.uint64), before.view(np.uint64))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),
+                min_size=1, max_size=40))
+def test_idempotent_and_bounded_whatever_the_values(values):
+    q = _cols("quantum")
+    rows = np.zeros((len(values), L.width))
+    rows[:, q] = np.asarray(values)[:, None]
+    once = RES.apply(rows)
+    twice = RES.apply(once)
+    np.testing.assert_array_equal(twice.view(np.uint64), once.view(np.uint64))
+    x, y = rows[:, q], once[:, q]
+    fin = np.isfinite(x)
+    assert (np.abs(y[fin] - x[fin]) <= QUANTUM / 2).all()
+    np.testing.assert_array_equal(np.isnan(y), np.isnan(x))
+    np.testing.assert_array_equal(y[np.isinf(x)], x[np.isinf(x)])
+
+
+def test_json_round_trip_and_malformed_descriptions():
+    back = Resolution.from_json(L, RES.to_json())
+    np.testing.assert_array_equal(back.kinds, RES.kinds)
+    assert json.loads(RES.to_json())["quantum"] == QUANTUM
+    for bad in ("{", '{"quantum": 1e-3, "columns": []}', '{"quantum": 5.960464477539063e-08}',
+                '{"quantum": 5.960464477539063e-08, "columns": [[0, 1, "quantum"]]}',
+                '{"quantum": 5.960464477539063e-08, "columns": [[140, 9, "quantum"]]}',
+                '{"quantum": 5.960464477539063e-08, "columns": [[1, 1, "coarse"]]}'):
+        with pytest.raises(ValueError, match="malformed resolution"):
+            Resolution.from_json(L, bad)
+
+
+def test_a_logger_refuses_a_resolution_of_another_layout(tmp_path):
+    with pytest.raises(ValueError, match="resolution: expected a twin.log.resolution"):
+        RunLogger(tmp_path / "a.mcap", {}, layout=IDEAL_LAYOUT, resolution=RES)
+    assert not (tmp_path / "a.mcap").exists()
+
+
+@pytest.fixture(scope="module")
+def contact_logs(tmp_path_factory):
+    """The same contact run (0.6 s) logged as ``twin run`` does and with ``--exact-log``."""
+    d = tmp_path_factory.mktemp("resolution")
+    p = scenarios.parameters("contact", duration=0.6, seed=2)
+    default = read_run(run_scenario("contact", p, d / "default", progress=False)["log"])
+    exact = read_run(run_scenario("contact", p, d / "exact", progress=False,
+                                  exact_log=True)["log"])
+    return default, exact
+
+
+def test_twin_run_writes_the_loop_s_rows_at_the_resolution(contact_logs):
+    default, exact = contact_logs
+    assert exact.resolution is None and exact.channel_metadata["/ticks"]["resolution"] == "exact"
+    res = default.resolution
+    assert res is not None and res.to_json() == teleop_resolution(default.layout).to_json()
+    assert default.layout == IDEAL_LAYOUT  # the thesis's loop: no /network columns
+    want, got = res.apply(exact.rows()), default.rows()
+    timing = L.column("/loop/timing", "controller_s")  # the wall clock differs between runs
+    want, got = np.delete(want, timing, 1), np.delete(got, timing, 1)
+    np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+    assert len(got) == 600
+    # and the exact log holds the loop's own values: they are not all on the grid
+    q = np.flatnonzero(res.kinds == RULES.index("quantum"))
+    assert (exact.rows()[:, q] != res.apply(exact.rows())[:, q]).mean() > 0.5
+
+
+def test_a_study_without_logs_sees_the_rows_at_the_log_s_resolution(contact_logs):
+    default, _ = contact_logs
+    p = scenarios.parameters("contact", duration=0.6, seed=2)
+    sink = RowsSink()
+    run_scenario("contact", p, default.path.parent / "mem", progress=False, sink=sink)
+    mem = sink.run()
+    assert mem.resolution is not None
+    timing = L.column("/loop/timing", "controller_s")
+    # the sink keeps the whole row; the log drops the ideal network's columns (the last)
+    w = default.layout.width
+    a, b = np.delete(mem.rows()[:, :w], timing, 1), np.delete(default.rows(), timing, 1)
+    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+
+
+def test_a_malformed_resolution_in_a_log_is_one_line_naming_the_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(Resolution, "to_json", lambda self: '{"quantum": 5.960464477539063e-08}')
+    path = tmp_path / "bad.mcap"
+    with RunLogger(path, {}, resolution=RES) as log:
+        log.write_block(_rows(5))
+    with pytest.raises(LogError, match=r"bad\.mcap: the /ticks channel's layout, frames or "
+                                       r"resolution are unreadable \(ValueError: malformed "
+                                       r"resolution: 'columns'\)") as e:
+        read_run(path)
+    assert "\n" not in str(e.value)

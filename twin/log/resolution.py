@@ -1,0 +1,170 @@
+"""The resolution of a log's rows: how finely each column of ``/ticks`` is kept.
+
+A tick row holds float64 values whose low mantissa bits are the integrator's and the
+floating-point arithmetic's noise, and stored exactly they are most of a log's bytes
+(docs/logging.md, Size).  ``twin run`` therefore rounds the rows, in the writer thread,
+before they are coded, each column by one of three rules:
+
+* ``exact``: kept bit for bit.  The time, the encoder counts, the drive voltages (whole
+  D/A codes times the LSB: what the device sends), the packet ages and arrival flags.
+* ``float32``: 24 significant bits (``twin.log.fox.round_view``, 7 decimal digits),
+  for columns whose scale is their size: the loop-closure violation (1e-8 m at rest),
+  the controller's wall time.
+* ``quantum``: the nearest whole multiple of ``QUANTUM`` = 2**-24 of the SI unit
+  (0.06 um, 0.06 urad, 0.06 uN, 0.06 uA, ...), for every other value of the
+  teleoperation layout.  An ESTIMATE of what is far below anything the system resolves:
+  the finest step of its instruments is the drives' D/A step in current, 0.226 mA
+  (shoulder, docs/hardware.md), 3,800 quanta; the master encoders' 2 pi/4000 rad is
+  26,000 quanta, the F/T sensor's 2**-9 N count 32,768 quanta (its readings, whole
+  counts, are unchanged).
+
+Rounding is to nearest, ties to even; a zero of either sign is stored as +0.0 (the codec's
+FIXED predictor, docs/logging.md, codes such a column as small integers).  NaN, infinities
+and magnitudes of 2**28 and above (already whole multiples of the quantum) are kept as they
+are, so a fault's NaN or a diverged value is never turned into a number.
+
+``RunLogger(resolution=None)`` keeps every value exactly, and ``twin run --exact-log`` asks
+for that.  The rule of each column is stored in the ``/ticks`` channel's metadata
+(``resolution``) and read back as ``Run.resolution``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from .fox import round_view
+from .ticks import TELEOP_LAYOUT, TickLayout
+
+__all__ = ["QUANTUM", "RULES", "Resolution", "teleop_resolution"]
+
+#: The absolute resolution (SI units) of the ``quantum`` rule: see the module docstring.
+QUANTUM = 2.0 ** -24
+#: The rules, in the order of their codes in :attr:`Resolution.kinds`.
+RULES = ("exact", "float32", "quantum")
+_EXACT, _FLOAT32, _QUANTUM = range(3)
+
+#: Fields of the teleoperation layout kept exactly beyond its integer fields (the counts).
+TELEOP_EXACT = frozenset({("/master/motors", "voltage"), ("/network", "age"),
+                          ("/network", "arrived")})
+#: Fields of the teleoperation layout kept to 24 significant bits.
+TELEOP_FLOAT32 = frozenset({("/closure", "violation_max"), ("/loop/timing", "controller_s")})
+
+
+class Resolution:
+    """The rule of every column of a layout's rows.
+
+    Args:
+        layout: the tick layout.
+        rules: ``{(topic, field): "exact" | "float32" | "quantum"}``; fields not named are
+            exact.  The time column (0) is always exact.
+
+    Raises:
+        ValueError: a field not in the layout, or a rule not in :data:`RULES`.
+    """
+
+    def __init__(self, layout: TickLayout, rules: Mapping[tuple[str, str], str]):
+        kinds = np.full(layout.width, _EXACT, dtype=np.int8)
+        for (topic, name), rule in rules.items():
+            if (topic, name) not in layout.offsets:
+                layout.column(topic, name)  # the KeyError that lists the known fields
+            if rule not in RULES:
+                raise ValueError(f"resolution of {topic}:{name}: {rule!r} is not one of "
+                                 f"{RULES}")
+            c0, w = layout.offsets[(topic, name)]
+            kinds[c0:c0 + w] = RULES.index(rule)
+        self._set(layout, kinds)
+
+    def _set(self, layout: TickLayout, kinds: np.ndarray) -> None:
+        self.layout = layout
+        self.kinds = kinds  # per column, an index into RULES
+        self.kinds.setflags(write=False)
+        self._quantum = np.flatnonzero(kinds == _QUANTUM)
+        self._float32 = np.flatnonzero(kinds == _FLOAT32)
+
+    @property
+    def lossless(self) -> bool:
+        """True if every column is kept exactly."""
+        return not (self._quantum.size or self._float32.size)
+
+    def rule(self, topic: str, name: str) -> str:
+        """The rule of a field (all its columns share it)."""
+        return RULES[int(self.kinds[self.layout.column(topic, name)])]
+
+    def apply(self, rows: np.ndarray) -> np.ndarray:
+        """``rows`` ((n, width) float64) at this resolution: a new array, ``rows`` as it was.
+
+        Idempotent: rows already at this resolution come back bit for bit.
+        """
+        out = np.array(rows, dtype=np.float64, copy=True)
+        if self._quantum.size:
+            x = out[:, self._quantum]
+            # |x| < 2**28: x * 2**24 is below 2**52, so the scaling and the rint are exact
+            # steps and the result a whole multiple of the quantum; NaN fails the test
+            small = np.abs(x) < 2.0 ** 28
+            q = np.rint(np.where(small, x, 0.0) * (1.0 / QUANTUM)) * QUANTUM + 0.0  # -0.0: +0.0
+            out[:, self._quantum] = np.where(small, q, x)
+        if self._float32.size:
+            out[:, self._float32] = round_view(out[:, self._float32])
+        return out
+
+    def to_json(self) -> str:
+        """``{"quantum": q, "columns": [[first, width, rule], ...]}``: the
+        runs of columns that are not exact (what the ``/ticks`` metadata stores)."""
+        runs, c = [], 0
+        while c < len(self.kinds):
+            k, start = int(self.kinds[c]), c
+            while c < len(self.kinds) and self.kinds[c] == k:
+                c += 1
+            if k != _EXACT:
+                runs.append([start, c - start, RULES[k]])
+        return json.dumps({"quantum": QUANTUM, "columns": runs}, separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, layout: TickLayout, text: str) -> Resolution:
+        """The resolution :meth:`to_json` described; ValueError if it does not fit ``layout``
+        or names another quantum."""
+        try:
+            d = json.loads(text)
+            quantum, runs = float(d["quantum"]), list(d["columns"])
+            kinds = np.full(layout.width, _EXACT, dtype=np.int8)
+            for first, width, rule in runs:
+                first, width = int(first), int(width)
+                if rule not in RULES or first < 1 or width < 1 or first + width > layout.width:
+                    raise ValueError(f"column run {[first, width, rule]}")
+                kinds[first:first + width] = RULES.index(rule)
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"malformed resolution: {e}") from None
+        if quantum != QUANTUM:
+            raise ValueError(f"malformed resolution: quantum {quantum!r}, this twin writes "
+                             f"{QUANTUM!r} only")
+        res = cls.__new__(cls)
+        res._set(layout, kinds)
+        return res
+
+    def describe(self) -> list[tuple[str, str, str]]:
+        """``(topic, field, rule)`` of every field of the layout."""
+        return [(tl.topic, name, self.rule(tl.topic, name))
+                for tl in self.layout.topics for name, _ in tl.fields]
+
+
+def teleop_resolution(layout: TickLayout = TELEOP_LAYOUT,
+                      exact: Iterable[tuple[str, str]] = ()) -> Resolution:
+    """The resolution ``twin run`` writes a loop's rows at (module docstring).
+
+    Args:
+        layout: the teleoperation layout or a part of it (``twin.teleop.run.IDEAL_LAYOUT``);
+            fields outside :data:`~twin.log.ticks.TELEOP_LAYOUT` are kept exactly.
+        exact: more fields to keep exactly.
+    """
+    keep = set(TELEOP_EXACT) | set(exact)
+    rules = {}
+    for tl in layout.topics:
+        for name, _ in tl.fields:
+            key = (tl.topic, name)
+            if key not in TELEOP_LAYOUT.offsets or key in keep or name in tl.integer:
+                continue
+            rules[key] = "float32" if key in TELEOP_FLOAT32 else "quantum"
+    return Resolution(layout, rules)
