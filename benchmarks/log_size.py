@@ -10,9 +10,12 @@ for bit), and prints, per simulated second:
   payload compressed alone with zstd 3, a little more than its share of a chunk), and
   everything else (the Foxglove copies, ``/tf``, message and chunk indexes);
 - the same two figures of the exact log, and the largest difference between the two logs'
-  rows (the wall-clock timing column left out: it differs between any two runs).
+  rows (the wall-clock timing column left out: it differs between any two runs);
+- with ``--columns N``: the N fields whose ``/ticks`` bytes a tick (stored byte planes,
+  before zstd) are the most, in each log.
 
     python benchmarks/log_size.py [--scenario NAME ...] [--duration S] [--foxglove-rate HZ]
+                                  [--columns N]
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from mcap.reader import make_reader
 
 from twin import scenarios
 from twin.log import read_run
+from twin.log.codec import _COLUMN, _HEADER
 from twin.teleop.run import run_scenario
 
 GOAL = 0.3  # MB per simulated second (issue: fast twin)
@@ -41,6 +45,22 @@ def ticks_bytes(path: Path) -> int:
                    for _, _, m in make_reader(f).iter_messages(topics=["/ticks"]))
 
 
+def field_bytes(path: Path) -> dict[str, float]:
+    """``{topic:field: stored bytes a tick}`` of ``/ticks`` before zstd: a byte plane of a
+    column present in a block's table costs one byte a row (docs/logging.md, tick block)."""
+    run = read_run(path)
+    per_col, rows = np.zeros(run.layout.width), 0
+    with open(path, "rb") as f:
+        for _, _, m in make_reader(f).iter_messages(topics=["/ticks"]):
+            _, _, w, n, _, _ = _HEADER.unpack_from(m.data)
+            table = np.frombuffer(m.data, dtype=_COLUMN, count=w, offset=_HEADER.size)
+            planes = np.unpackbits(table["planes"][:, None], axis=1).sum(axis=1)
+            per_col += planes * n
+            rows += n
+    return {f"{t}:{f}": float(per_col[c:c + w].sum()) / rows
+            for (t, f), (c, w) in run.layout.offsets.items()}
+
+
 def measure(name: str, duration: float | None, out: Path, rate: float) -> dict:
     params = scenarios.parameters(name, duration=duration)
     mb = 1e6 * float(params["duration"])
@@ -52,6 +72,7 @@ def measure(name: str, duration: float | None, out: Path, rate: float) -> dict:
         r[key + "file"] = os.path.getsize(path) / mb
         r[key + "ticks"] = ticks_bytes(path) / mb
         r[key + "path"] = path
+        r[key + "fields"] = field_bytes(path)
     a, b = read_run(r["path"]), read_run(r["exact_path"])
     timing = a.layout.column("/loop/timing", "controller_s")
     d = np.abs(np.delete(a.rows(), timing, 1) - np.delete(b.rows(), timing, 1))
@@ -66,6 +87,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--duration", type=float, help="simulated seconds (default: the file's)")
     ap.add_argument("--foxglove-rate", type=float, default=100.0,
                     help="rows per simulated second copied to the Foxglove topics (default 100)")
+    ap.add_argument("--columns", type=int, default=0, metavar="N",
+                    help="print the N fields that cost /ticks the most bytes a tick")
     args = ap.parse_args(argv)
     print(f"{'MB per simulated s':<22} {'file':>6} {'goal':>5} {'':>6} {'/ticks':>6} "
           f"{'other':>6}   {'exact file':>10} {'/ticks':>6}   {'max |difference|':>16}")
@@ -76,6 +99,12 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{name + ' (' + format(r['duration'], 'g') + ' s)':<22} {r['file']:6.3f} "
                   f"{GOAL:5.2f} {met:>6} {r['ticks']:6.3f} {r['file'] - r['ticks']:6.3f}   "
                   f"{r['exact_file']:10.3f} {r['exact_ticks']:6.3f}   {r['max_diff']:16.2e}")
+            for key, what in (("", "at the resolution"), ("exact_", "exact")):
+                if args.columns > 0:
+                    f = r[key + "fields"]
+                    top = sorted(f.items(), key=lambda kv: -kv[1])[:args.columns]
+                    print(f"  /ticks bytes a tick before zstd, {what}: {sum(f.values()):.0f}; "
+                          + ", ".join(f"{k} {v:.1f}" for k, v in top))
 
 
 if __name__ == "__main__":

@@ -238,7 +238,9 @@ def test_an_episode_logged_is_its_ticks_and_events(tmp_path):
     env.close()
     run = read_run(tmp_path / "free-motion-0000.mcap")
     assert run.status == "completed"
-    np.testing.assert_array_equal(run.rows(), np.array(rows))  # 3 blocks and 10 ticks
+    # 3 blocks and 10 ticks, at twin run's resolution
+    assert run.resolution is not None
+    np.testing.assert_array_equal(run.rows(), run.resolution.apply(np.array(rows)))
     assert any("F/T sensor tared" in text for _, _, text in run.events())  # at 0.15 s
     assert run.metadata["scenario"]["env"]["side"] == "slave"
     cut = read_run(tmp_path / "free-motion-0001.mcap")

@@ -86,6 +86,9 @@ def test_recover_a_cut_copy_of_a_real_run(sim_log, whole, tmp_path, capsys):
     run = read_run(fixed)
     assert np.array_equal(bits(run.rows()), bits(rows[:n]))
     assert run.status == "recovered" and run.metadata["scenario"] == meta["scenario"]
+    # the rows are twin run's, at its resolution, and the recovered log still says so
+    assert run.resolution is not None and not run.resolution.lossless
+    assert run.resolution.to_json() == read_run(sim_log).resolution.to_json()
     end = run.metadata["run_end"]
     assert end["t_end"] == before.t_end and end["rows"] == n and end["t_expected"] == 0.3
     assert end["original_status"] == "unfinished" and "EndOfFile" in end["reason"]

@@ -252,6 +252,7 @@ class TeleopEnv(dm_env.Environment):
     # -- the optional log ---------------------------------------------------------------------
     def _open_log(self, p: dict) -> None:
         from twin.log import RunLogger
+        from twin.log.resolution import teleop_resolution
         from twin.teleop.loop import TF_FRAMES, static_frames
 
         name = self.scenario.name
@@ -259,6 +260,7 @@ class TeleopEnv(dm_env.Environment):
                 "env": {"side": self.side, "episode": self.episodes, "ticks": self.ticks,
                         "reward": self.reward_kind}}
         self._log = RunLogger(self.log_dir / f"{name}-{self.episodes:04d}.mcap", meta,
+                              resolution=teleop_resolution(),  # as twin run writes its logs
                               static_frames=static_frames(self.loop), tf_frames=TF_FRAMES,
                               handle_signals=False)  # the caller's program owns its signals
 
