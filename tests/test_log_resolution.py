@@ -194,3 +194,42 @@ def test_a_malformed_resolution_in_a_log_is_one_line_naming_the_file(tmp_path, m
                                        r"resolution: 'columns'\)") as e:
         read_run(path)
     assert "\n" not in str(e.value)
+
+
+def _walk(a, b, path=""):
+    """``(path, a, b)`` of every leaf of two metrics dicts."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            yield from _walk(a[k], b[k], f"{path}/{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            yield from _walk(x, y, f"{path}[{i}]")
+    else:
+        yield path, a, b
+
+
+def test_the_report_s_metrics_are_those_of_the_exact_log(contact_logs):
+    """Every count, flag and event of the report is the same; every figure agrees to a
+    relative 1e-4 plus 1e-5 in its unit (m, deg, N, s).  Measured with QUANTUM patched:
+    the largest difference is 0.21 of that bound at 2**-24, 0.95 at 2**-20, 19 times it at
+    2**-16 and 1,800 times at 2**-12 (the orientation figures, in degrees: a quantum of
+    6e-8 rad is 3.4e-6 deg)."""
+    from twin.report import compute_metrics
+
+    default, exact = contact_logs
+    a, b = compute_metrics(default.path), compute_metrics(exact.path)
+    floats = 0
+    for path, x, y in _walk(a, b):
+        if path == "/source" or "controller" in path or "timing" in path:
+            continue  # the file's name; the wall-clock timing differs between runs
+        if isinstance(x, float) and isinstance(y, float):
+            floats += 1
+            if np.isnan(x) or np.isnan(y):
+                assert np.isnan(x) and np.isnan(y), path
+            else:
+                assert abs(x - y) <= 1e-4 * max(abs(x), abs(y)) + 1e-5, (path, x, y)
+        else:
+            assert x == y, (path, x, y)
+    assert floats > 20

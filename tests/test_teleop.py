@@ -540,6 +540,24 @@ def test_foxglove_rate_sets_the_copies_and_zero_leaves_the_full_rate_rows(tmp_pa
         np.testing.assert_array_equal(a, b)
 
 
+def test_exact_log_flag_keeps_every_bit_and_the_default_rounds(tmp_path):
+    """``twin run --exact-log``: the log's rows are the loop's, bit for bit (no resolution);
+    the default log's are those rows at twin.log.resolution's resolution."""
+    runs = {}
+    for flag in ([], ["--exact-log"]):
+        out = tmp_path / ("exact" if flag else "default")
+        assert cli.main(["run", "free-motion", "--duration", "0.3", "--quiet", "--out",
+                         str(out), *flag]) == 0
+        runs[bool(flag)] = read_run(out / "free-motion.mcap")
+    exact, default = runs[True], runs[False]
+    assert exact.resolution is None and default.resolution is not None
+    timing = default.layout.column("/loop/timing", "controller_s")
+    a = np.delete(default.rows(), timing, axis=1)
+    b = np.delete(default.resolution.apply(exact.rows()), timing, axis=1)
+    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+    assert not np.array_equal(np.delete(exact.rows(), timing, axis=1), a)
+
+
 def test_unwritable_out_dir_exit_2(capsys, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")

@@ -7,11 +7,13 @@ Foxglove topics and guarantees: docs/logging.md.
         log.write_block(rows)                    # (n, TELEOP_LAYOUT.width) float64
     run = read_run("runs/a.mcap")
     run.series("/slave/pose")["pose.position"]   # (N, 3), every row
+    run.resolution                               # twin run's rounding (None: exact)
 
 This package imports neither mujoco nor the simulator.
 """
 
 from .reader import LogError, LogMissingError, LogTruncatedWarning, Run, read_run
+from .resolution import QUANTUM, Resolution, teleop_resolution
 from .schemas import (
     EVENTS_TOPIC,
     FOXGLOVE_LOG_LEVELS,
@@ -33,6 +35,7 @@ __all__ = [
     "LEVELS",
     "LOG_FORMAT",
     "MASTER_JOINTS",
+    "QUANTUM",
     "SLAVE_JOINTS",
     "TELEOP_LAYOUT",
     "TF_TOPIC",
@@ -42,6 +45,7 @@ __all__ = [
     "LogMissingError",
     "LogTruncatedWarning",
     "LogValidationError",
+    "Resolution",
     "Run",
     "RunLogger",
     "TickLayout",
@@ -50,4 +54,5 @@ __all__ = [
     "encode_metadata_value",
     "library_versions",
     "read_run",
+    "teleop_resolution",
 ]
