@@ -8,7 +8,10 @@ test: it prints).
 - The kernel's wake-up of the writer thread: ``write(2)`` of one byte on the hand-over's
   pipe from a compiled loop (``twin._ccall``), with the reading thread asleep in
   ``read(2)`` (300 us between writes) and awake (back to back).
-- A logged run as ``twin run`` makes it (10 s of free motion, calls of 1000 ticks, every
+- The writer thread's rounding of a 50-tick block to ``twin run``'s resolution
+  (``twin.log.resolution``), best of five rounds.
+- A logged run as ``twin run`` makes it (10 s of free motion, calls of 1000 ticks, the rows
+  at its resolution, every
   block handed over from the kernel where it can be): the blocks Python handed over
   instead (the writer was still on the one before, or the block had events) and the
   writer thread's CPU time per block.
@@ -109,7 +112,24 @@ def wake_up(n: int = 2000) -> None:
     os.close(w)
 
 
+def rounding(n: int = 500) -> None:
+    """The writer thread's rounding of a 50-tick block to twin run's resolution."""
+    loop = _loop(1.0)
+    loop.run(50)
+    rows = np.array(loop.rows[:50, :IDEAL_LAYOUT.width])
+    res = teleop_resolution(IDEAL_LAYOUT)
+    best = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            res.apply(rows)
+        best.append((time.perf_counter() - t0) / n)
+    print(f"rounding a 50-tick block to the log's resolution (writer thread): "
+          f"{min(best) * 1e6:.1f} us (best of 5 x {n})")
+
+
 def logged_run(seconds: int = 10) -> None:
+    """A logged run as twin run logs it (the rows at its resolution)."""
     loop = _loop(seconds + 2.0)
     loop.run(1000)
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,6 +154,7 @@ def logged_run(seconds: int = 10) -> None:
 def main() -> None:
     ticks_per_call()
     wake_up()
+    rounding()
     logged_run()
 
 

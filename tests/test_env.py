@@ -239,8 +239,12 @@ def test_an_episode_logged_is_its_ticks_and_events(tmp_path):
     run = read_run(tmp_path / "free-motion-0000.mcap")
     assert run.status == "completed"
     # 3 blocks and 10 ticks, at twin run's resolution
-    assert run.resolution is not None
-    np.testing.assert_array_equal(run.rows(), run.resolution.apply(np.array(rows)))
+    from twin.log.resolution import teleop_resolution
+
+    assert run.resolution.to_json() == teleop_resolution().to_json()
+    want = teleop_resolution().apply(np.array(rows))
+    np.testing.assert_array_equal(run.rows().view(np.uint64), want.view(np.uint64))
+    assert not np.array_equal(run.rows(), np.array(rows))
     assert any("F/T sensor tared" in text for _, _, text in run.events())  # at 0.15 s
     assert run.metadata["scenario"]["env"]["side"] == "slave"
     cut = read_run(tmp_path / "free-motion-0001.mcap")

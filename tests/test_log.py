@@ -1258,7 +1258,7 @@ def test_a_format_1_log_is_refused_in_one_line(tmp_path):
         read_run(path)
     msg = str(info.value)
     assert "\n" not in msg and str(path) in msg
-    assert "log format 1" in msg and "log format 2, 3 or 4 only" in msg
+    assert "log format 1" in msg and "log format 2, 3, 4 or 5 only" in msg
     _format1_file(path, with_scenario=False)
     with pytest.raises(LogFormatError, match="log format 1"):
         read_run(path)

@@ -84,6 +84,9 @@ def test_exact_and_float32_columns():
     np.testing.assert_array_equal(out[:, e].view(np.uint64), rows[:, e].view(np.uint64))
     np.testing.assert_array_equal(out[:, f].view(np.uint64),
                                   round_view(rows[:, f]).view(np.uint64))
+    # 24 significant bits: within half a unit of the 24th bit, 2**-24 of the value
+    x, y = rows[:, f], out[:, f]
+    assert (np.abs(y - x) <= 2.0 ** -24 * np.abs(x)).all() and (y != x).mean() > 0.9
 
 
 def test_nan_infinities_large_values_and_zeros():
@@ -128,19 +131,43 @@ def test_idempotent_and_bounded_whatever_the_values(values):
 def test_json_round_trip_and_malformed_descriptions():
     back = Resolution.from_json(L, RES.to_json())
     np.testing.assert_array_equal(back.kinds, RES.kinds)
-    assert json.loads(RES.to_json())["quantum"] == QUANTUM
-    for bad in ("{", '{"quantum": 1e-3, "columns": []}', '{"quantum": 5.960464477539063e-08}',
-                '{"quantum": 5.960464477539063e-08, "columns": [[0, 1, "quantum"]]}',
-                '{"quantum": 5.960464477539063e-08, "columns": [[140, 9, "quantum"]]}',
-                '{"quantum": 5.960464477539063e-08, "columns": [[1, 1, "coarse"]]}'):
+    assert json.loads(RES.to_json())["quantum"] == QUANTUM == back.quantum
+    # another twin's quantum is read (and applied) as it says
+    other = Resolution.from_json(L, RES.to_json().replace("5.960464477539063e-08", "0.0009765625"))
+    assert other.quantum == 2.0 ** -10 and other.apply(np.full((1, L.width), 0.3))[0, 1] == \
+        307 * 2.0 ** -10
+    q = '{"quantum": 5.960464477539063e-08, '
+    for bad in ("{", '{"quantum": 1e-3, "columns": []}', q[:-2] + "}", q + '"columns": {}}',
+                q + '"columns": [[0, 1, "quantum"]]}', q + '"columns": [[140, 9, "quantum"]]}',
+                q + '"columns": [[1, 1, "coarse"]]}', q + '"columns": [[1, 1, "exact"]]}',
+                q + '"columns": [[1.9, 1, "quantum"]]}', q + '"columns": [[1, true, "quantum"]]}',
+                q + '"columns": [[5, 3, "quantum"], [6, 1, "float32"]]}',  # overlapping
+                q + '"columns": [[5, 3, "quantum"], [1, 1, "float32"]]}',  # not ascending
+                q + '"columns": [[1, 0, "quantum"]]}', q + '"columns": [[1, 1]]}'):
         with pytest.raises(ValueError, match="malformed resolution"):
             Resolution.from_json(L, bad)
 
 
 def test_a_logger_refuses_a_resolution_of_another_layout(tmp_path):
-    with pytest.raises(ValueError, match="resolution: expected a twin.log.resolution"):
+    with pytest.raises(ValueError, match=r"resolution: made for another layout \(143 columns; "
+                                         r"this logger's has 110\)"):
         RunLogger(tmp_path / "a.mcap", {}, layout=IDEAL_LAYOUT, resolution=RES)
+    with pytest.raises(ValueError, match="resolution: expected a twin.log.resolution.Resolution "
+                                         "or None, got str"):
+        RunLogger(tmp_path / "a.mcap", {}, resolution="quantum")
     assert not (tmp_path / "a.mcap").exists()
+
+
+def test_bad_arguments_are_refused_naming_what_was_wrong():
+    with pytest.raises(KeyError, match="/slave/pose:pose.positon is not in the tick layout"):
+        teleop_resolution(exact=[("/slave/pose", "pose.positon")])
+    with pytest.raises(ValueError, match=r"rows: expected \(n, 143\) values, got shape \(3, 148\)"):
+        RES.apply(np.zeros((3, 148)))
+    with pytest.raises(ValueError, match=r"got shape \(143,\)"):
+        RES.apply(np.zeros(143))
+    for q in (0.0, 3e-8, 2.0 ** -61, 2.0, float("nan"), 1):
+        with pytest.raises(ValueError, match="quantum: expected a power of two"):
+            Resolution(L, {}, quantum=q)
 
 
 @pytest.fixture(scope="module")
@@ -168,6 +195,12 @@ def test_twin_run_writes_the_loop_s_rows_at_the_resolution(contact_logs):
     # and the exact log holds the loop's own values: they are not all on the grid
     q = np.flatnonzero(res.kinds == RULES.index("quantum"))
     assert (exact.rows()[:, q] != res.apply(exact.rows())[:, q]).mean() > 0.5
+    # the closure violation (float32 rule): 24 significant bits in the log, not in the exact
+    # one; the compared rows above are those values, so the rule is the one applied
+    c = L.column("/closure", "violation_max")
+    v_log, v_exact = default.rows()[:, c], exact.rows()[:, c]
+    np.testing.assert_array_equal(round_view(v_log), v_log)
+    assert (round_view(v_exact) != v_exact).mean() > 0.9 and (v_exact > 0).all()
 
 
 def test_a_study_without_logs_sees_the_rows_at_the_log_s_resolution(contact_logs):
@@ -182,6 +215,16 @@ def test_a_study_without_logs_sees_the_rows_at_the_log_s_resolution(contact_logs
     w = default.layout.width
     a, b = np.delete(mem.rows()[:, :w], timing, 1), np.delete(default.rows(), timing, 1)
     np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+    # the whole row, /network too, is the exact sink's at the resolution; exact_log: exact
+    sink_exact = RowsSink()
+    run_scenario("contact", p, default.path.parent / "mem", progress=False, sink=sink_exact,
+                 exact_log=True)
+    ex = sink_exact.run()
+    assert ex.resolution is None and mem.resolution.layout == L
+    a = np.delete(mem.rows(), timing, 1)
+    b = np.delete(RES.apply(ex.rows()), timing, 1)
+    np.testing.assert_array_equal(a.view(np.uint64), b.view(np.uint64))
+    assert not np.array_equal(np.delete(ex.rows(), timing, 1), a)
 
 
 def test_a_malformed_resolution_in_a_log_is_one_line_naming_the_file(tmp_path, monkeypatch):
@@ -233,3 +276,27 @@ def test_the_report_s_metrics_are_those_of_the_exact_log(contact_logs):
         else:
             assert x == y, (path, x, y)
     assert floats > 20
+
+
+def test_a_log_of_format_4_reads_as_exact_and_a_format_4_reader_refuses_format_5(
+        tmp_path, monkeypatch):
+    """Format 4 had no resolution: its rows are exact.  A twin that reads formats up to 4
+    refuses a format-5 log in one line instead of taking rounded rows for exact ones."""
+    import twin.log.reader as reader
+    import twin.log.writer as writer
+    from twin.log import LogFormatError
+
+    rows = _rows(20)
+    with monkeypatch.context() as m:
+        m.setattr(writer, "LOG_FORMAT", "4")
+        with RunLogger(tmp_path / "f4.mcap", {}) as log:
+            log.write_block(rows)
+    old = read_run(tmp_path / "f4.mcap")
+    assert old.metadata["scenario"]["log_format"] == "4" and old.resolution is None
+    np.testing.assert_array_equal(old.rows().view(np.uint64), rows.view(np.uint64))
+    with RunLogger(tmp_path / "f5.mcap", {}, resolution=RES) as log:
+        log.write_block(rows)
+    monkeypatch.setattr(reader, "READ_FORMATS", ("2", "3", "4"))
+    with pytest.raises(LogFormatError, match=r"f5\.mcap: log format 5; this version of twin "
+                                             r"reads log format 2, 3 or 4 only"):
+        read_run(tmp_path / "f5.mcap")

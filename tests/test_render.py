@@ -230,5 +230,5 @@ def test_format_1_log_is_refused_in_one_line(tmp_path, capsys):
     assert render_cli.main([str(old), "--out", str(tmp_path / "a.png"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("twin render: RUN:")
-    assert "log format 1" in err and "log format 2, 3 or 4 only" in err
+    assert "log format 1" in err and "log format 2, 3, 4 or 5 only" in err
     assert not (tmp_path / "a.png").exists()

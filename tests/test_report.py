@@ -401,7 +401,7 @@ def test_cli_refuses_a_format_1_log_in_one_line(tmp_path, capsys):
     assert _cli(["report", str(old), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("twin report: RUN:")
-    assert str(old) in err and "log format 1" in err and "log format 2, 3 or 4 only" in err
+    assert str(old) in err and "log format 1" in err and "log format 2, 3, 4 or 5 only" in err
     assert not (tmp_path / "r" / "report.html").exists()
 
 

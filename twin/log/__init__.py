@@ -1,4 +1,4 @@
-"""MCAP run logs of the twin (log format 4): ``RunLogger`` writes one ``.mcap`` file per run
+"""MCAP run logs of the twin (log format 5): ``RunLogger`` writes one ``.mcap`` file per run
 from blocks of tick rows, ``read_run`` reads it back (also when the run was killed).  Format,
 Foxglove topics and guarantees: docs/logging.md.
 

@@ -1,4 +1,5 @@
-"""``read_run``: a run log (format 4, or 3 or 2) back as numpy arrays, also when the run was killed.
+"""``read_run``: a run log (format 5, or 4, 3 or 2) back as numpy arrays, also when the run
+was killed.
 
 The file is read front to back (``twin.log.mcapfile.scan``), never through its summary, so a
 file whose writer was killed reads the same way as a finished one: every complete chunk and
@@ -327,7 +328,8 @@ class Run:
 
 def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
              salvage: bool = False) -> Run:
-    """Read a run log written by ``RunLogger`` (log format 4, or 3 or 2), finished, killed or cut.
+    """Read a run log written by ``RunLogger`` (log format 5, or 4, 3 or 2), finished, killed
+    or cut.
 
     Args:
         path: the ``.mcap`` file.

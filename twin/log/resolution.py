@@ -7,21 +7,23 @@ before they are coded, each column by one of three rules:
 
 * ``exact``: kept bit for bit.  The time, the encoder counts, the drive voltages (whole
   D/A codes times the LSB: what the device sends), the packet ages and arrival flags.
-* ``float32``: 24 significant bits (``twin.log.fox.round_view``, 7 decimal digits),
-  for columns whose scale is their size: the loop-closure violation (1e-8 m at rest),
-  the controller's wall time.
+* ``float32``: 24 significant bits (``twin.log.fox.round_view``, 7 decimal digits:
+  to nearest, ties away from zero, -0.0 kept), for columns whose scale is their size:
+  the loop-closure violation (1e-8 m at rest), the controller's wall time.
 * ``quantum``: the nearest whole multiple of ``QUANTUM`` = 2**-24 of the SI unit
   (0.06 um, 0.06 urad, 0.06 uN, 0.06 uA, ...), for every other value of the
   teleoperation layout.  An ESTIMATE of what is far below anything the system resolves:
-  the finest step of its instruments is the drives' D/A step in current, 0.226 mA
-  (shoulder, docs/hardware.md), 3,800 quanta; the master encoders' 2 pi/4000 rad is
-  26,000 quanta, the F/T sensor's 2**-9 N count 32,768 quanta (its readings, whole
-  counts, are unchanged).
+  the finest step of its instruments is the slave's joint encoder step, 2 pi/400,000 rad
+  (itself an estimate, ``twin.teleop.loop.SLAVE_COUNTS_PER_REV``), 263 quanta; the F/T
+  sensor's torque count (2**-13 N m) is 2,048 quanta, its force count (2**-9 N) 32,768
+  (its readings, whole counts, are unchanged); the drives' D/A step in current, 0.226 mA
+  at the shoulders (docs/hardware.md), 3,800; the master encoders' step, 2 pi/4000 rad,
+  26,000.
 
-Rounding is to nearest, ties to even; a zero of either sign is stored as +0.0 (the codec's
-FIXED predictor, docs/logging.md, codes such a column as small integers).  NaN, infinities
-and magnitudes of 2**28 and above (already whole multiples of the quantum) are kept as they
-are, so a fault's NaN or a diverged value is never turned into a number.
+``quantum`` rounds to nearest, ties to even, and stores a zero of either sign as +0.0 (the
+codec's FIXED predictor, docs/logging.md, codes such a column as small integers).  NaN,
+infinities and magnitudes of 2**28 and above (already whole multiples of the quantum) are
+kept as they are, so a fault's NaN or a diverged value is never turned into a number.
 
 ``RunLogger(resolution=None)`` keeps every value exactly, and ``twin run --exact-log`` asks
 for that.  The rule of each column is stored in the ``/ticks`` channel's metadata
@@ -31,6 +33,7 @@ for that.  The rule of each column is stored in the ``/ticks`` channel's metadat
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable, Mapping
 
 import numpy as np
@@ -53,6 +56,12 @@ TELEOP_EXACT = frozenset({("/master/motors", "voltage"), ("/network", "age"),
 TELEOP_FLOAT32 = frozenset({("/closure", "violation_max"), ("/loop/timing", "controller_s")})
 
 
+def _is_quantum(q: object) -> bool:
+    """A power of two from 2**-60 to 1: the rounding's scaling is then exact."""
+    return (isinstance(q, float) and math.isfinite(q) and 2.0 ** -60 <= q <= 1.0
+            and math.frexp(q)[0] == 0.5)
+
+
 class Resolution:
     """The rule of every column of a layout's rows.
 
@@ -60,12 +69,15 @@ class Resolution:
         layout: the tick layout.
         rules: ``{(topic, field): "exact" | "float32" | "quantum"}``; fields not named are
             exact.  The time column (0) is always exact.
+        quantum: the ``quantum`` rule's step (SI units), a power of two from 2**-60 to 1.
 
     Raises:
-        ValueError: a field not in the layout, or a rule not in :data:`RULES`.
+        KeyError: a field not in the layout (the message lists the known ones).
+        ValueError: a rule not in :data:`RULES`, or a bad quantum.
     """
 
-    def __init__(self, layout: TickLayout, rules: Mapping[tuple[str, str], str]):
+    def __init__(self, layout: TickLayout, rules: Mapping[tuple[str, str], str],
+                 quantum: float = QUANTUM) -> None:
         kinds = np.full(layout.width, _EXACT, dtype=np.int8)
         for (topic, name), rule in rules.items():
             if (topic, name) not in layout.offsets:
@@ -75,10 +87,14 @@ class Resolution:
                                  f"{RULES}")
             c0, w = layout.offsets[(topic, name)]
             kinds[c0:c0 + w] = RULES.index(rule)
-        self._set(layout, kinds)
+        if not _is_quantum(quantum):
+            raise ValueError(f"quantum: expected a power of two from 2**-60 to 1 (float), got "
+                             f"{quantum!r}")
+        self._set(layout, kinds, quantum)
 
-    def _set(self, layout: TickLayout, kinds: np.ndarray) -> None:
+    def _set(self, layout: TickLayout, kinds: np.ndarray, quantum: float) -> None:
         self.layout = layout
+        self.quantum = float(quantum)
         self.kinds = kinds  # per column, an index into RULES
         self.kinds.setflags(write=False)
         self._quantum = np.flatnonzero(kinds == _QUANTUM)
@@ -97,22 +113,28 @@ class Resolution:
         """``rows`` ((n, width) float64) at this resolution: a new array, ``rows`` as it was.
 
         Idempotent: rows already at this resolution come back bit for bit.
+
+        Raises:
+            ValueError: ``rows`` not of shape (n, layout width).
         """
         out = np.array(rows, dtype=np.float64, copy=True)
+        if out.ndim != 2 or out.shape[1] != self.layout.width:
+            raise ValueError(f"rows: expected (n, {self.layout.width}) values, got shape "
+                             f"{out.shape}")
         if self._quantum.size:
             x = out[:, self._quantum]
-            # |x| < 2**28: x * 2**24 is below 2**52, so the scaling and the rint are exact
-            # steps and the result a whole multiple of the quantum; NaN fails the test
-            small = np.abs(x) < 2.0 ** 28
-            q = np.rint(np.where(small, x, 0.0) * (1.0 / QUANTUM)) * QUANTUM + 0.0  # -0.0: +0.0
-            out[:, self._quantum] = np.where(small, q, x)
+            # below 2**52 quanta the scaling and the rint are exact steps and the result a
+            # whole multiple of the quantum; NaN fails the test
+            small = np.abs(x) < self.quantum * 2.0 ** 52
+            k = np.rint(np.where(small, x, 0.0) * (1.0 / self.quantum))
+            out[:, self._quantum] = np.where(small, k * self.quantum + 0.0, x)  # -0.0: +0.0
         if self._float32.size:
             out[:, self._float32] = round_view(out[:, self._float32])
         return out
 
     def to_json(self) -> str:
-        """``{"quantum": q, "columns": [[first, width, rule], ...]}``: the
-        runs of columns that are not exact (what the ``/ticks`` metadata stores)."""
+        """``{"quantum": q, "columns": [[first, width, rule], ...]}``: the runs of columns
+        that are not exact, in column order (what the ``/ticks`` metadata stores)."""
         runs, c = [], 0
         while c < len(self.kinds):
             k, start = int(self.kinds[c]), c
@@ -120,28 +142,32 @@ class Resolution:
                 c += 1
             if k != _EXACT:
                 runs.append([start, c - start, RULES[k]])
-        return json.dumps({"quantum": QUANTUM, "columns": runs}, separators=(",", ":"))
+        return json.dumps({"quantum": self.quantum, "columns": runs}, separators=(",", ":"))
 
     @classmethod
     def from_json(cls, layout: TickLayout, text: str) -> Resolution:
-        """The resolution :meth:`to_json` described; ValueError if it does not fit ``layout``
-        or names another quantum."""
+        """The resolution :meth:`to_json` described (any valid quantum, not only this
+        twin's); ValueError if it is malformed or does not fit ``layout``."""
         try:
             d = json.loads(text)
-            quantum, runs = float(d["quantum"]), list(d["columns"])
-            kinds = np.full(layout.width, _EXACT, dtype=np.int8)
-            for first, width, rule in runs:
-                first, width = int(first), int(width)
-                if rule not in RULES or first < 1 or width < 1 or first + width > layout.width:
-                    raise ValueError(f"column run {[first, width, rule]}")
-                kinds[first:first + width] = RULES.index(rule)
+            quantum, runs = d["quantum"], d["columns"]
+            if not _is_quantum(quantum):
+                raise ValueError(f"quantum {quantum!r} is not a power of two from 2**-60 to 1")
+            if not isinstance(runs, list):
+                raise ValueError(f"columns {runs!r} is not a list")
+            kinds, end = np.full(layout.width, _EXACT, dtype=np.int8), 1
+            for run in runs:
+                ok = isinstance(run, list) and len(run) == 3 and run[2] in RULES[1:] and all(
+                    isinstance(v, int) and not isinstance(v, bool) for v in run[:2])
+                if not ok or run[0] < end or run[1] < 1 or run[0] + run[1] > layout.width:
+                    raise ValueError(f"column run {run!r} (runs of [first, width, rule], "
+                                     f"ascending, within columns 1..{layout.width - 1})")
+                kinds[run[0]:run[0] + run[1]] = RULES.index(run[2])
+                end = run[0] + run[1]
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"malformed resolution: {e}") from None
-        if quantum != QUANTUM:
-            raise ValueError(f"malformed resolution: quantum {quantum!r}, this twin writes "
-                             f"{QUANTUM!r} only")
         res = cls.__new__(cls)
-        res._set(layout, kinds)
+        res._set(layout, kinds, quantum)
         return res
 
     def describe(self) -> list[tuple[str, str, str]]:
@@ -157,9 +183,15 @@ def teleop_resolution(layout: TickLayout = TELEOP_LAYOUT,
     Args:
         layout: the teleoperation layout or a part of it (``twin.teleop.run.IDEAL_LAYOUT``);
             fields outside :data:`~twin.log.ticks.TELEOP_LAYOUT` are kept exactly.
-        exact: more fields to keep exactly.
+        exact: more fields of ``layout`` to keep exactly.
+
+    Raises:
+        KeyError: a field of ``exact`` not in ``layout`` (the message lists the known ones).
     """
-    keep = set(TELEOP_EXACT) | set(exact)
+    keep = set(TELEOP_EXACT)
+    for topic, name in exact:
+        layout.column(topic, name)  # names it, or the KeyError that lists the known fields
+        keep.add((topic, name))
     rules = {}
     for tl in layout.topics:
         for name, _ in tl.fields:

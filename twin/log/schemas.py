@@ -1,11 +1,12 @@
 """The constants of the log format (version, channel names, event levels) and the metadata
 encoding shared by the writer and the reader.
 
-Log format 4 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``,
-codec version 3), Foxglove-facing protobuf topics derived from them (``twin.log.fox``),
-events as ``foxglove.Log`` on ``/events``.  Formats 3 and 2 are the same with codec-2 and
-codec-1 blocks and are still read.  Log format 1 (JSON messages per topic per tick) is no
-longer read: ``read_run`` names the format it found and fails.
+Log format 5 (this one): every tick row in binary blocks on ``/ticks`` (``twin.log.codec``,
+codec version 3), at the resolution the channel's metadata names (``twin.log.resolution``),
+Foxglove-facing protobuf topics derived from them (``twin.log.fox``), events as
+``foxglove.Log`` on ``/events``.  Format 4 is the same with exact rows; formats 3 and 2 with
+codec-2 and codec-1 blocks; all are still read.  Log format 1 (JSON messages per topic per
+tick) is no longer read: ``read_run`` names the format it found and fails.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ __all__ = ["LOG_FORMAT", "READ_FORMATS", "LEVELS", "FOXGLOVE_LOG_LEVELS", "TICKS
 #: Version of the layout of a run log (channels, block codec, metadata records).  Format 3
 #: is format 2 with tick blocks of codec version 2 (``twin.log.codec``: the FIXED
 #: predictor), which a reader of format 2 cannot decode; format 4 is format 3 with blocks of
-#: codec version 3 (the PRODUCT predictor), which a reader of format 3 cannot decode.
-LOG_FORMAT = "4"
-#: The formats this version reads: 2 (codec 1 blocks), 3 (codec 2) and 4.
-READ_FORMATS = ("2", "3", "4")
+#: codec version 3 (the PRODUCT predictor), which a reader of format 3 cannot decode; format 5
+#: is format 4 whose rows may be rounded (``twin.log.resolution``; the ``/ticks`` channel's
+#: ``resolution`` says how), which a reader of format 4 would take for exact values.
+LOG_FORMAT = "5"
+#: The formats this version reads: 2 (codec 1 blocks), 3 (codec 2), 4 and 5 (codec 3).
+READ_FORMATS = ("2", "3", "4", "5")
 
 #: The channel of the tick blocks, and its MCAP message encoding (no schema: the layout is in
 #: the channel's metadata, the block format in docs/logging.md and ``twin.log.codec``).

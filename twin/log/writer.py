@@ -239,9 +239,13 @@ class RunLogger:
         self._closed = True  # until the file is set up (also what __del__ looks at)
         self._shared = _Shared()
         if resolution is not None:
-            if not isinstance(resolution, Resolution) or resolution.layout != layout:
-                raise ValueError("resolution: expected a twin.log.resolution.Resolution of "
-                                 f"this layout or None, got {resolution!r}")
+            if not isinstance(resolution, Resolution):
+                raise ValueError("resolution: expected a twin.log.resolution.Resolution or "
+                                 f"None, got {type(resolution).__name__}")
+            if resolution.layout != layout:
+                raise ValueError(f"resolution: made for another layout ({resolution.layout.width}"
+                                 f" columns; this logger's has {layout.width}): give one of "
+                                 f"this layout, e.g. teleop_resolution(layout)")
             if not resolution.lossless:
                 self._shared.resolution = resolution
 
@@ -367,7 +371,7 @@ class RunLogger:
                 non-decreasing within the block and from the previous block, >= 0; the last
                 row at most ``max_block`` after the first.  Copied: the caller may reuse the
                 array as soon as this returns.  Any float64 value, NaN and inf included, is
-                stored exactly.
+                stored exactly, or as the logger's ``resolution`` rounds it.
             events: ``[(t, level, text)]``, level one of debug, info, warning, error.
 
         Waits (only) while the previous block is not yet on disk.  Raises

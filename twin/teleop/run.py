@@ -60,12 +60,13 @@ class RowsSink:
 
     def run(self, status: str = "completed") -> Run:
         """The run so far, its ``run_end`` record saying ``status``."""
-        rows = np.concatenate(self._rows) if self._rows else np.empty((0, TELEOP_LAYOUT.width))
+        res = self.resolution
+        blocks = self._rows if res is None else [res.apply(b) for b in self._rows]
+        rows = np.concatenate(blocks) if blocks else np.empty((0, TELEOP_LAYOUT.width))
         end = {"status": status, "reason": None,
                "t_end": float(rows[-1, 0]) if len(rows) else None, "rows": len(rows)}
-        run = Run.from_rows(rows if self.resolution is None else self.resolution.apply(rows),
-                            {"scenario": self.meta, "run_end": end}, self._events)
-        run.resolution = self.resolution
+        run = Run.from_rows(rows, {"scenario": self.meta, "run_end": end}, self._events)
+        run.resolution = res
         return run
 
 
@@ -100,7 +101,8 @@ def run_scenario(name: str, params: dict, out_dir: Path, progress: bool | None =
     (``/forces``) whenever it has Foxglove topics (``foxglove_rate`` > 0).
 
     ``exact_log``: keep every value of the log's rows bit for bit, instead of at
-    ``twin.log.resolution.teleop_resolution`` (2**-24 SI units: 1.5 to 2.5 times smaller)."""
+    ``twin.log.resolution.teleop_resolution`` (2**-24 SI units: the files about half the
+    size, benchmarks/log_size.py)."""
     sc = scenarios.get(name)
     with _interruption_kept():  # the scripts' kernels load (below: why)
         cfg, script, push = sc.build(params)
