@@ -9,7 +9,8 @@ One run reports, in one process so that the ratios are robust to the machine's l
   machine speed (a shared VM's speed drifts by 2x within a minute);
 - the controller time per tick (sense + control + safety + drives, from the log's
   ``/loop/timing``): median and p99;
-- the log's size per simulated second and the logging share of a tick.
+- the log's size per simulated second (as ``twin run`` writes it: the rows at its
+  resolution, twin.log.resolution) and the logging share of a tick.
 
 Goals (issue: fast twin): loop with logging >= 0.5 of the bare mj_step rate (stretch 0.67);
 controller median <= 30 us, p99 <= 100 us; logging <= 20 % of a tick; log <= 0.3 MB per
