@@ -143,15 +143,24 @@ def test_json_round_trip_and_malformed_descriptions():
                 q + '"columns": [[1.9, 1, "quantum"]]}', q + '"columns": [[1, true, "quantum"]]}',
                 q + '"columns": [[5, 3, "quantum"], [6, 1, "float32"]]}',  # overlapping
                 q + '"columns": [[5, 3, "quantum"], [1, 1, "float32"]]}',  # not ascending
-                q + '"columns": [[1, 0, "quantum"]]}', q + '"columns": [[1, 1]]}'):
+                q + '"columns": [[1, 0, "quantum"]]}', q + '"columns": [[1, 1]]}',
+                q + '"columns": [[1, 3, "quantum"]]}',  # a part of a field (position: 7)
+                q + '"columns": [[2, 6, "quantum"]]}',
+                '{"quantum": 2, "columns": []}', '{"quantum": true, "columns": []}',
+                '{"quantum": ' + "[" * 100_000 + "]" * 100_000 + ', "columns": []}'):
         with pytest.raises(ValueError, match="malformed resolution"):
             Resolution.from_json(L, bad)
+    assert Resolution.from_json(L, '{"quantum": 1, "columns": [[1, 7, "quantum"]]}').quantum \
+        == 1.0  # the integer a JSON writer may emit
 
 
 def test_a_logger_refuses_a_resolution_of_another_layout(tmp_path):
     with pytest.raises(ValueError, match=r"resolution: made for another layout \(143 columns; "
                                          r"this logger's has 110\)"):
         RunLogger(tmp_path / "a.mcap", {}, layout=IDEAL_LAYOUT, resolution=RES)
+    same_width = TickLayout((TopicLayout("/mine", "scalar", (("x", 142),)),))
+    with pytest.raises(ValueError, match=r"another layout \(of as many columns\)"):
+        RunLogger(tmp_path / "a.mcap", {}, layout=same_width, resolution=RES)
     with pytest.raises(ValueError, match="resolution: expected a twin.log.resolution.Resolution "
                                          "or None, got str"):
         RunLogger(tmp_path / "a.mcap", {}, resolution="quantum")
@@ -161,11 +170,14 @@ def test_a_logger_refuses_a_resolution_of_another_layout(tmp_path):
 def test_bad_arguments_are_refused_naming_what_was_wrong():
     with pytest.raises(KeyError, match="/slave/pose:pose.positon is not in the tick layout"):
         teleop_resolution(exact=[("/slave/pose", "pose.positon")])
+    for bad in (("/network", "energy"), ["/network:energy"]):  # a bare pair, a joined name
+        with pytest.raises(ValueError, match="exact: expected .topic, field. pairs of strings"):
+            teleop_resolution(exact=bad)
     with pytest.raises(ValueError, match=r"rows: expected \(n, 143\) values, got shape \(3, 148\)"):
         RES.apply(np.zeros((3, 148)))
     with pytest.raises(ValueError, match=r"got shape \(143,\)"):
         RES.apply(np.zeros(143))
-    for q in (0.0, 3e-8, 2.0 ** -61, 2.0, float("nan"), 1):
+    for q in (0.0, 3e-8, 2.0 ** -61, 2.0, float("nan"), True, 2):
         with pytest.raises(ValueError, match="quantum: expected a power of two"):
             Resolution(L, {}, quantum=q)
 

@@ -298,17 +298,17 @@ def test_the_master_at_its_torque_limit_is_unstable():
 def test_a_torque_at_the_limit_counts_as_saturated_after_the_log_s_rounding():
     """A log's rows are rounded to 2**-24 N m (twin.log.resolution): a torque at the limit
     may come back half a quantum below it, 2e-5 of A7's 0.0015 N m; two quanta below is not
-    at the limit."""
+    at the limit, for the smallest limit and the largest alike."""
     from twin.log.resolution import QUANTUM
 
     c = col("/master/joint_state", "effort")
     lim = master_torque_limit()
-    a7 = int(np.argmin(lim))
-    for below, saturated in ((QUANTUM / 2, True), (2 * QUANTUM, False)):
-        _, r, params = held_press(lambda t: np.full_like(t, 20.0))
-        r[4000:4100, c + a7] = lim[a7] - below
-        m = network_measures(r, L, params)
-        assert (m["stability"]["master_saturated_ticks"] == 100) is saturated, below
+    for j in (int(np.argmin(lim)), int(np.argmax(lim))):
+        for below, saturated in ((QUANTUM / 2, True), (2 * QUANTUM, False)):
+            _, r, params = held_press(lambda t: np.full_like(t, 20.0))
+            r[4000:4100, c + j] = lim[j] - below
+            m = network_measures(r, L, params)
+            assert (m["stability"]["master_saturated_ticks"] == 100) is saturated, (j, below)
 
 
 def test_a_watchdog_trip_is_unstable():

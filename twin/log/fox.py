@@ -293,7 +293,7 @@ _EXP = np.uint64(0x7FF0000000000000)
 
 def round_view(values: np.ndarray) -> np.ndarray:
     """``values`` (float64) rounded to float32 precision, kept in float64's range: what the
-    Foxglove-facing topics carry (the exact values are in ``/ticks``).
+    Foxglove-facing topics carry (the full values are in ``/ticks``, at the log's resolution).
 
     24 significant bits (7 decimal digits: 0.06 um at 1 m, 1e-7 rad) are plenty for a
     viewer, and the 29 cleared low bits are what made the copies cost 7 bytes a double after

@@ -397,7 +397,7 @@ def read_run(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
                       "tf_frames": list(frames.get("tf_frames", []))}
         res = ticks.metadata.get("resolution", "exact")
         run.resolution = None if res == "exact" else Resolution.from_json(run.layout, res)
-    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as e:
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, RecursionError) as e:
         raise LogError(f"{run.path}: the {TICKS_TOPIC} channel's layout, frames or resolution "
                        f"are unreadable ({type(e).__name__}: {e})") from None
     for ch in s.channels.values():

@@ -57,7 +57,10 @@ TELEOP_FLOAT32 = frozenset({("/closure", "violation_max"), ("/loop/timing", "con
 
 
 def _is_quantum(q: object) -> bool:
-    """A power of two from 2**-60 to 1: the rounding's scaling is then exact."""
+    """A power of two from 2**-60 to 1 (float, or the int 1): the rounding's scaling is then
+    exact."""
+    if isinstance(q, int) and not isinstance(q, bool):
+        return q == 1
     return (isinstance(q, float) and math.isfinite(q) and 2.0 ** -60 <= q <= 1.0
             and math.frexp(q)[0] == 0.5)
 
@@ -88,7 +91,7 @@ class Resolution:
             c0, w = layout.offsets[(topic, name)]
             kinds[c0:c0 + w] = RULES.index(rule)
         if not _is_quantum(quantum):
-            raise ValueError(f"quantum: expected a power of two from 2**-60 to 1 (float), got "
+            raise ValueError(f"quantum: expected a power of two from 2**-60 to 1, got "
                              f"{quantum!r}")
         self._set(layout, kinds, quantum)
 
@@ -156,18 +159,21 @@ class Resolution:
             if not isinstance(runs, list):
                 raise ValueError(f"columns {runs!r} is not a list")
             kinds, end = np.full(layout.width, _EXACT, dtype=np.int8), 1
+            edges = {c for c0, w in layout.offsets.values() for c in (c0, c0 + w)}
             for run in runs:
                 ok = isinstance(run, list) and len(run) == 3 and run[2] in RULES[1:] and all(
                     isinstance(v, int) and not isinstance(v, bool) for v in run[:2])
-                if not ok or run[0] < end or run[1] < 1 or run[0] + run[1] > layout.width:
+                if not ok or run[0] < end or run[1] < 1 or run[0] + run[1] > layout.width \
+                        or run[0] not in edges or run[0] + run[1] not in edges:
                     raise ValueError(f"column run {run!r} (runs of [first, width, rule], "
-                                     f"ascending, within columns 1..{layout.width - 1})")
+                                     f"ascending, of whole fields of columns "
+                                     f"1..{layout.width - 1})")
                 kinds[run[0]:run[0] + run[1]] = RULES.index(run[2])
                 end = run[0] + run[1]
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, RecursionError) as e:
             raise ValueError(f"malformed resolution: {e}") from None
         res = cls.__new__(cls)
-        res._set(layout, kinds, quantum)
+        res._set(layout, kinds, float(quantum))
         return res
 
     def describe(self) -> list[tuple[str, str, str]]:
@@ -187,11 +193,15 @@ def teleop_resolution(layout: TickLayout = TELEOP_LAYOUT,
 
     Raises:
         KeyError: a field of ``exact`` not in ``layout`` (the message lists the known ones).
+        ValueError: an item of ``exact`` that is not a (topic, field) pair of strings.
     """
     keep = set(TELEOP_EXACT)
-    for topic, name in exact:
-        layout.column(topic, name)  # names it, or the KeyError that lists the known fields
-        keep.add((topic, name))
+    for item in exact:
+        if not (isinstance(item, tuple | list) and len(item) == 2
+                and all(isinstance(v, str) for v in item)):
+            raise ValueError(f"exact: expected (topic, field) pairs of strings, got {item!r}")
+        layout.column(*item)  # names it, or the KeyError that lists the known fields
+        keep.add(tuple(item))
     rules = {}
     for tl in layout.topics:
         for name, _ in tl.fields:

@@ -243,8 +243,9 @@ class RunLogger:
                 raise ValueError("resolution: expected a twin.log.resolution.Resolution or "
                                  f"None, got {type(resolution).__name__}")
             if resolution.layout != layout:
-                raise ValueError(f"resolution: made for another layout ({resolution.layout.width}"
-                                 f" columns; this logger's has {layout.width}): give one of "
+                sizes = (f"{resolution.layout.width} columns; this logger's has {layout.width}"
+                         if resolution.layout.width != layout.width else "of as many columns")
+                raise ValueError(f"resolution: made for another layout ({sizes}): give one of "
                                  f"this layout, e.g. teleop_resolution(layout)")
             if not resolution.lossless:
                 self._shared.resolution = resolution

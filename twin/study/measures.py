@@ -84,6 +84,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from twin.log.resolution import QUANTUM
+
 __all__ = ["network_measures", "NetworkMeter", "SETTINGS", "PASSIVE_TOL_J",
            "with_watchdog"]
 
@@ -143,22 +145,17 @@ def master_torque_limit() -> np.ndarray:
     return np.minimum(m.stall_torque, m.kt * d.max_current)
 
 
-@lru_cache(maxsize=1)
-def _sat_tolerance() -> float:
-    """How far below 1 a torque ratio still counts as at the limit: 1e-9 for the
-    floating-point of the limit's scaling, plus half the log's quantum (the rows of a log or
-    a study's RowsSink are rounded to it, twin.log.resolution) over the smallest limit (A7's
-    0.0015 N m: 2e-5)."""
-    from twin.log.resolution import QUANTUM
-
-    return 1e-9 + QUANTUM / 2 / float(np.min(master_torque_limit()))
+_HALF_QUANTUM = QUANTUM / 2  # N m
 
 
 def _compact(rows: np.ndarray, cols: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """The compact columns of ``rows`` (k, width), transposed: (_WIDTH, k)."""
     out = np.empty((_WIDTH, len(rows)))
     out[:-1] = rows.take(cols[0], axis=1).T
-    out[-1] = np.max(np.abs(rows.take(cols[1], axis=1)) / master_torque_limit(), axis=1)
+    # half a quantum added: a log's rows (and a study's RowsSink's) are rounded to 2**-24 N m
+    # (twin.log.resolution), so a torque at its limit may come back that much below it
+    out[-1] = np.max((np.abs(rows.take(cols[1], axis=1)) + _HALF_QUANTUM)
+                     / master_torque_limit(), axis=1)
     return out
 
 
@@ -323,7 +320,7 @@ def _stability(c: dict, e: np.ndarray, params: dict, k0: int, finite: bool,
     e_max = float(np.sqrt(np.max(np.einsum("ij,ij->j", e_last, e_last)))) \
         if e_last.shape[1] else float("nan")
     flat = _longest_flat(c["ft"][:, k0:])
-    sat = _longest_run(c["tau_ratio"] >= 1.0 - _sat_tolerance())
+    sat = _longest_run(c["tau_ratio"] >= 1.0 - 1e-9)
     decaying = amp_f < DECAY * f_prev
     checks = (("non-finite", not finite),
               ("ft-saturated", flat >= FT_FLAT_TICKS),
