@@ -275,6 +275,9 @@ def test_the_report_s_metrics_are_those_of_the_exact_log(contact_logs):
 
     default, exact = contact_logs
     a, b = compute_metrics(default.path), compute_metrics(exact.path)
+    # the report says how finely each log kept its rows
+    assert a.pop("log_resolution").startswith("5.96e-08 SI units (quantum")
+    assert b.pop("log_resolution") == "exact"
     floats = 0
     for path, x, y in _walk(a, b):
         if path == "/source" or "controller" in path or "timing" in path:

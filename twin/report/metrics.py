@@ -340,6 +340,13 @@ def contact(run, params: dict, tare: dict) -> dict | None:
     return out
 
 
+def _resolution(res) -> str:
+    """``exact``, or the quantum of ``twin run``'s rounding (twin.log.resolution)."""
+    if res is None or res.lossless:
+        return "exact"
+    return f"{res.quantum:.3g} SI units (quantum; time, counts, voltages exact)"
+
+
 def common(run) -> dict:
     meta = run.metadata.get("scenario", {}) or {}
     end = run.metadata.get("run_end") or {}
@@ -354,6 +361,8 @@ def common(run) -> dict:
         # a truncated log (killed writer, cut file): the metrics are those of what is there
         "truncated": bool(getattr(run, "truncated", False)),
         "notice": getattr(run, "notice", lambda: None)(),
+        # how finely the log kept the rows the figures are made of (docs/logging.md)
+        "log_resolution": _resolution(getattr(run, "resolution", None)),
         "t_start_s": _f(run.t_start) if run.t_start is not None else None,
         "t_end_s": _f(run.t_end) if run.t_end is not None else None,
         "closure_violation_max_m": _f(np.nanmax(clo["violation_max"])) if clo else None,

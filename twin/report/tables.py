@@ -59,6 +59,7 @@ def summary(ms, labels):
             ["duration"] + [num(m["t_end_s"], digits=3, unit="s") for m in ms]]
     if any(m.get("notice") for m in ms):
         rows.append(["log"] + [m.get("notice") or "whole" for m in ms])
+    rows.append(["log values"] + [m.get("log_resolution", "exact") for m in ms])
     rows.append(["events (by level)"] + [", ".join(f"{k} {v}" for k, v in
                                                    m["events"]["by_level"].items()) or "none"
                                          for m in ms])
